@@ -212,7 +212,9 @@ pub fn build_capsule(case: &Case) -> Option<CapsuleStage> {
     let membrane = Membrane::circle(topology, c.center, c.radius, c.preinflation, c.points);
     let law = LawParams { law: c.law, shear_modulus: c.shear_modulus, poisson: c.poisson, thickness: c.thickness };
     let measure = if case.geometry == Geometry::Planar { Measure::Planar } else { Measure::Axisymmetric };
-    Some(CapsuleStage::new(membrane, law, measure, c.volume_correction))
+    let mut stage = CapsuleStage::new(membrane, law, measure, c.volume_correction);
+    stage.semi_implicit = case.membrane_semi_implicit();
+    Some(stage)
 }
 
 /// Maximum nodal speed of the state (the spurious speed of a static capsule). Collective.
@@ -442,14 +444,14 @@ pub fn run_case(petsc: &Petsc, case: &Case, out: &Path, start: Start) -> Result<
             let clock: stepper::Clock = match ckpt {
                 Some(c) => serde_json::from_value(c.meta["clock"].clone())
                     .map_err(|e| Error::Input(format!("--restart: checkpoint clock unreadable: {e}")))?,
-                None => stepper::Clock { step: 0, t: 0.0, dt, good: 0, ceiling: dt, dt_min_used: dt },
+                None => stepper::Clock::start(dt),
             };
             if let (Some(c), None) = (capsule.as_ref(), ckpt) {
                 let est = c.stability_limit(case.viscosity);
                 summary.insert("dt_stability_estimate".into(), json!(est));
-                if root && dt > est {
+                if root && dt > est && !c.semi_implicit {
                     eprintln!(
-                        "warning: Δt = {dt:e} s exceeds the explicit-coupling estimate {est:.3e} s (4 μ Δs / (E h/(1−ν²) + T h), Δs the shortest membrane segment); the membrane may oscillate or leave the fluid: lower time.dt or set time.adaptive = true"
+                        "warning: Δt = {dt:e} s exceeds the explicit-coupling estimate {est:.3e} s (4 μ Δs / (E h/(1−ν²) + T h), Δs the shortest membrane segment); the membrane may oscillate or leave the fluid: lower time.dt, set time.adaptive = true or time.membrane_update = \"semi-implicit\""
                     );
                 }
             }
@@ -588,6 +590,7 @@ fn capsule_summary(case: &Case, c: &CapsuleStage, summary: &mut Map<String, Valu
     summary.insert("t0".into(), json!(t0));
     summary.insert("laplace_jump".into(), json!(factor * t0 * p.thickness / a));
     summary.insert("volume_correction".into(), json!(if c.volume_correction { "on" } else { "off" }));
+    summary.insert("membrane_update".into(), json!(if case.membrane_semi_implicit() { "semi-implicit" } else { "explicit" }));
     summary.insert("membrane_points_initial".into(), json!(c.membrane.points.len()));
 }
 

@@ -11,6 +11,8 @@ use crate::ib::{coupling, point_forces, point_forces_axisymmetric, Locator};
 use crate::membrane::laws::{planar_tension, tensions, LawParams};
 use crate::membrane::metrics::{conserve_volume, metrics, Measure, Metrics};
 use crate::membrane::remesh::{remesh, RemeshReport};
+use crate::membrane::stiffness::{grid_mobility, stiffness};
+use crate::petsc::{Ksp, Matrix, Vector};
 use crate::membrane::{Membrane, Topology};
 use crate::mesh::StructuredMesh;
 use mpi::topology::SimpleCommunicator;
@@ -70,12 +72,24 @@ pub struct CapsuleStage {
     pub split_fraction: f64,
     /// ... and merge those shorter than `merge_fraction` × the split length.
     pub merge_fraction: f64,
+    /// Semi-implicit membrane update (see [`crate::membrane::stiffness`]); false (default):
+    /// the thesis's explicit update, stable below [`CapsuleStage::stability_limit`].
+    pub semi_implicit: bool,
 }
 
 impl CapsuleStage {
     pub fn new(membrane: Membrane, law: LawParams, measure: Measure, volume_correction: bool) -> CapsuleStage {
         let target = metrics(&membrane, measure).area_or_volume;
-        CapsuleStage { membrane, law, measure, target, volume_correction, split_fraction: 0.5, merge_fraction: 0.2 }
+        CapsuleStage {
+            membrane,
+            law,
+            measure,
+            target,
+            volume_correction,
+            split_fraction: 0.5,
+            merge_fraction: 0.2,
+            semi_implicit: false,
+        }
     }
 
     /// Whether the membrane carries any stress (a zero-stiffness tracer does not).
@@ -108,21 +122,93 @@ impl CapsuleStage {
 
     /// The point forces G_k of eq. 4-8 (planar) or eq. 4-15 (axisymmetric).
     pub fn forces(&self) -> Vec<[f64; 2]> {
+        self.forces_of(&self.membrane)
+    }
+
+    /// The point forces of membrane `m` (this capsule's law and measure).
+    fn forces_of(&self, m: &Membrane) -> Vec<[f64; 2]> {
         let h = self.law.thickness;
-        let m = &self.membrane;
-        let tt = self.t1_t2();
+        let l1 = m.stretch();
         match self.measure {
             Measure::Planar => {
-                let tension: Vec<f64> = tt.iter().map(|t| t.0 * h).collect();
+                let tension: Vec<f64> = l1.iter().map(|&l| planar_tension(&self.law, l) * h).collect();
                 point_forces(&tension, &m.tangents(), m.points.len(), m.topology == Topology::Closed)
             }
             Measure::Axisymmetric => {
+                let l2 = m.hoop_stretch();
                 let lengths = m.lengths();
-                let mer: Vec<f64> = (0..m.n_segments()).map(|e| tt[e].0 * m.midpoint(e)[1] * h).collect();
-                let hoop: Vec<f64> = (0..m.n_segments()).map(|e| tt[e].1 * h * lengths[e]).collect();
+                let ns = m.n_segments();
+                let mut mer = Vec::with_capacity(ns);
+                let mut hoop = Vec::with_capacity(ns);
+                for e in 0..ns {
+                    let (t1, t2) = tensions(&self.law, l1[e], l2[e]);
+                    mer.push(t1 * m.midpoint(e)[1] * h);
+                    hoop.push(t2 * h * lengths[e]);
+                }
                 point_forces_axisymmetric(&mer, &m.tangents(), &hoop, m.points.len())
             }
         }
+    }
+
+    /// The semi-implicit correction after advection (see [`crate::membrane::stiffness`]):
+    /// solve (I + Δt M K) δ = −Δt M [G(X*) − G(X_k)] for the advected points X* and move them
+    /// by δ. `g_old` = G(X_k), the forces the fluid step used. The 2n × 2n block-tridiagonal
+    /// system is the same on every rank and is solved there with PETSc (LU, options prefix
+    /// `membrane_`); the end points of an open membrane stay on the axis.
+    pub fn semi_implicit_update(&mut self, dt: f64, viscosity: f64, g_old: &[[f64; 2]]) -> Result<()> {
+        let n = self.membrane.n_points();
+        debug_assert_eq!(g_old.len(), n);
+        let g_new = self.forces();
+        let k = stiffness(&self.membrane, |m| self.forces_of(m));
+        let mob = grid_mobility(&self.membrane, self.measure, viscosity);
+        let open = self.membrane.topology == Topology::OpenHalf;
+        let pinned = |p: usize, c: usize| open && c == 1 && (p == 0 || p + 1 == n);
+        let self_comm = SimpleCommunicator::self_comm();
+        let nnz = vec![6i32; 2 * n];
+        let mut a = Matrix::new_aij(&self_comm, 2 * n, &nnz, &vec![0; 2 * n])?;
+        for b in &k {
+            for r in 0..2 {
+                if pinned(b.row, r) {
+                    continue;
+                }
+                let row = [(2 * b.row + r) as i32];
+                let cols = [(2 * b.col) as i32, (2 * b.col + 1) as i32];
+                let mut v = [dt * mob[b.row] * b.block[r][0], dt * mob[b.row] * b.block[r][1]];
+                if b.row == b.col {
+                    v[r] += 1.0;
+                }
+                a.add_values(&row, &cols, &v)?;
+            }
+        }
+        for p in [0, n - 1] {
+            if pinned(p, 1) {
+                a.add_values(&[(2 * p + 1) as i32], &[(2 * p + 1) as i32], &[1.0])?;
+            }
+        }
+        a.assemble()?;
+        let mut rhs = Vector::new_mpi(&self_comm, 2 * n)?;
+        rhs.write(|r| {
+            for p in 0..n {
+                for c in 0..2 {
+                    r[2 * p + c] = if pinned(p, c) { 0.0 } else { -dt * mob[p] * (g_new[p][c] - g_old[p][c]) };
+                }
+            }
+        })?;
+        let mut delta = rhs.duplicate()?;
+        let mut ksp = Ksp::new(&self_comm)?;
+        ksp.configure_direct_lu("membrane_")?;
+        ksp.set_operators(&a)?;
+        ksp.solve(&rhs, &mut delta)?;
+        delta.read(|d| {
+            for (p, x) in self.membrane.points.iter_mut().enumerate() {
+                x[0] += d[2 * p];
+                x[1] += d[2 * p + 1];
+            }
+        })?;
+        if self.membrane.points.iter().any(|x| !x[0].is_finite() || !x[1].is_finite()) {
+            return Err(Error::Solve("membrane point not finite after the semi-implicit update".into()));
+        }
+        Ok(())
     }
 
     pub fn metrics(&self) -> Metrics {
@@ -264,16 +350,20 @@ impl CapsuleStage {
         }
     }
 
-    /// Split and merge segments against the local element size of `mesh`.
+    /// Split and merge segments against the local element size of `mesh` measured along the
+    /// membrane: for an element of axial and radial extents Δx, Δy and a segment of unit
+    /// tangent t, the chord of the element in direction t is
+    /// ℓ(t) = 1 / √((t_x/Δx)² + (t_y/Δy)²), so a segment running along a stretched element is
+    /// resolved against the element's long side, one crossing it against the short side.
     pub fn remesh(&mut self, mesh: &StructuredMesh, locator: &Locator) -> RemeshReport {
         let split = self.split_fraction;
-        let size = |x: [f64; 2]| -> f64 {
+        let size = |x: [f64; 2], t: [f64; 2]| -> f64 {
             match locator.locate(x) {
                 Some(l) => {
                     let c = mesh.element_coords(l.ex, l.ey);
                     let dx = (c[2][0] - c[0][0]).abs();
                     let dy = (c[6][1] - c[0][1]).abs().min((c[8][1] - c[2][1]).abs());
-                    split * dx.min(dy)
+                    split / ((t[0] / dx).powi(2) + (t[1] / dy).powi(2)).sqrt()
                 }
                 None => f64::INFINITY,
             }
@@ -302,7 +392,11 @@ pub struct TimeControl {
 
 /// Where the run stands: last finished step, its time, the current Δt, the good steps since
 /// the last change of Δt, and (adaptive runs) the ceiling: half the smallest Δt that failed,
-/// which Δt never grows past again, so a run does not return to a step size known to fail.
+/// which Δt does not grow past again while the conditions of that failure last, so a run does
+/// not return to a step size known to fail. The conditions are measured by the
+/// explicit-coupling limit at the failure (`limit_at_failure`): once the current limit has
+/// grown to twice that value (the capsule has left the throat, its tension has relaxed) the
+/// ceiling is lifted back to the nominal Δt.
 #[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct Clock {
     pub step: usize,
@@ -311,6 +405,15 @@ pub struct Clock {
     pub good: usize,
     pub ceiling: f64,
     pub dt_min_used: f64,
+    #[serde(default)]
+    pub limit_at_failure: f64,
+}
+
+impl Clock {
+    /// The clock of a fresh run with nominal step `dt`.
+    pub fn start(dt: f64) -> Clock {
+        Clock { step: 0, t: 0.0, dt, good: 0, ceiling: dt, dt_min_used: dt, limit_at_failure: 0.0 }
+    }
 }
 
 /// Advance from `clock` to the end of the run; `after_step` records each finished step.
@@ -333,7 +436,7 @@ pub fn run_transient(
     // the run-time warning is for a limit that tightens during the run; a Δt beyond the
     // initial limit has been warned about before the run
     let mut warned = match capsule.as_deref() {
-        Some(c) if c.is_stiff() => ctl.dt > c.stability_limit(ctl.viscosity),
+        Some(c) if c.is_stiff() && !c.semi_implicit => ctl.dt > c.stability_limit(ctl.viscosity),
         _ => true,
     };
     loop {
@@ -351,8 +454,14 @@ pub fn run_transient(
             }
         }
         let step = clock.step + 1;
-        let limit = match capsule.as_deref() {
+        // the explicit-coupling limit bounds Δt of the explicit update; for both updates it
+        // measures how stiff the membrane is now (for lifting the adaptive ceiling)
+        let stiffness_limit = match capsule.as_deref() {
             Some(c) if c.is_stiff() => c.stability_limit(ctl.viscosity),
+            _ => f64::MAX,
+        };
+        let limit = match capsule.as_deref() {
+            Some(c) if !c.semi_implicit => stiffness_limit,
             _ => f64::MAX,
         };
         let (dt, t) = if ctl.adaptive {
@@ -368,7 +477,7 @@ pub fn run_transient(
         };
         if !ctl.adaptive && !warned && dt > limit && comm.rank() == 0 {
             eprintln!(
-                "warning: step {step}, t = {:.4e} s: Δt = {dt:.3e} s exceeds the current explicit-coupling limit {limit:.3e} s (membrane tension has grown); set time.adaptive = true to follow it",
+                "warning: step {step}, t = {:.4e} s: Δt = {dt:.3e} s exceeds the current explicit-coupling limit {limit:.3e} s (membrane tension has grown); set time.adaptive = true to follow it or time.membrane_update = \"semi-implicit\"",
                 clock.t
             );
             warned = true;
@@ -378,7 +487,7 @@ pub fn run_transient(
             other => other,
         };
         let backup = if ctl.adaptive { capsule.as_deref().map(|c| c.membrane.clone()) } else { None };
-        let attempt = advance(comm, mesh, &locator, solver, capsule.as_deref_mut(), dt, times);
+        let attempt = advance(comm, mesh, &locator, solver, capsule.as_deref_mut(), dt, ctl.viscosity, times);
         let (rep, shift, rm, folds) = match attempt {
             Ok(v) => v,
             Err(Error::Solve(m)) if ctl.adaptive && dt * 0.5 >= ctl.dt_min => {
@@ -391,6 +500,7 @@ pub fn run_transient(
                 }
                 clock.dt = 0.5 * dt;
                 clock.ceiling = clock.ceiling.min(0.5 * dt);
+                clock.limit_at_failure = stiffness_limit;
                 clock.good = 0;
                 continue;
             }
@@ -400,6 +510,15 @@ pub fn run_transient(
         clock.t = t;
         clock.good += 1;
         clock.dt_min_used = clock.dt_min_used.min(dt);
+        if ctl.adaptive && clock.ceiling < ctl.dt && stiffness_limit >= 2.0 * clock.limit_at_failure {
+            if comm.rank() == 0 {
+                eprintln!(
+                    "adaptive Δt: t = {t:.4e} s: the explicit-coupling limit {stiffness_limit:.3e} s is twice its value at the last failure; Δt may grow back to {:.3e} s",
+                    ctl.dt
+                );
+            }
+            clock.ceiling = ctl.dt;
+        }
         if ctl.adaptive && clock.good >= ctl.regrow_after && clock.dt < clock.ceiling {
             clock.dt = (2.0 * clock.dt).min(clock.ceiling);
             clock.good = 0;
@@ -431,14 +550,17 @@ fn advance(
     solver: &mut FlowSolver,
     capsule: Option<&mut CapsuleStage>,
     dt: f64,
+    viscosity: f64,
     times: &mut PhaseTimes,
 ) -> Result<(crate::flow::StepReport, f64, RemeshReport, usize)> {
     let tc = Instant::now();
     let mut locs = Vec::new();
+    let mut g_old = Vec::new();
     if let Some(c) = capsule.as_deref() {
         locs = coupling::locate_all(locator, &c.membrane.points)?;
         if c.is_stiff() {
-            coupling::set_point_forces(solver.snes.problem_mut(), &locs, &c.forces());
+            g_old = c.forces();
+            coupling::set_point_forces(solver.snes.problem_mut(), &locs, &g_old);
         }
     }
     times.coupling_s += tc.elapsed().as_secs_f64();
@@ -451,6 +573,11 @@ fn advance(
         let tm = Instant::now();
         c.advect(comm, locator, solver, dt, &locs)?;
         times.coupling_s += tm.elapsed().as_secs_f64();
+        if c.semi_implicit && c.is_stiff() {
+            let tm = Instant::now();
+            c.semi_implicit_update(dt, viscosity, &g_old)?;
+            times.membrane_s += tm.elapsed().as_secs_f64();
+        }
         let tm = Instant::now();
         shift = c.correct();
         rm = c.remesh(mesh, locator);

@@ -167,13 +167,14 @@ fn solver_failure_exits_3_after_flushing() {
     assert!(out.join("fields.xdmf").exists() && out.join("fields.h5").exists());
 }
 
-/// The same case with adaptive Δt follows the explicit-coupling limit (which tightens as the
-/// membrane tension grows in the throat) and completes; the series shows the smaller steps.
+/// The same case with the explicit membrane update and adaptive Δt follows the explicit-coupling
+/// limit (which tightens as the membrane tension grows in the throat) and completes; the series
+/// shows the smaller steps.
 #[test]
 fn adaptive_time_step_follows_the_coupling_limit() {
     let out = out_dir("adaptive_dt");
     let o = out.display().to_string();
-    let r = capflow(1, &["run", &case("constricted_capillary_coarse.toml"), "--set", "time.dt=1e-3", "--set", "time.t_end=0.4", "--set", "time.adaptive=true", "--out", &o]);
+    let r = capflow(1, &["run", &case("constricted_capillary_coarse.toml"), "--set", "time.dt=1e-3", "--set", "time.t_end=0.4", "--set", "time.adaptive=true", "--set", "time.membrane_update=\"explicit\"", "--out", &o]);
     let err = String::from_utf8_lossy(&r.stderr).to_string();
     assert!(r.status.success(), "{err}");
     assert!(err.contains("exceeds the explicit-coupling estimate"), "no stability warning:\n{err}");
@@ -210,4 +211,10 @@ fn capsule_at_the_outlet_ends_the_run() {
     let s = summary(&out);
     assert_eq!(s["ended"], "capsule reached the outlet");
     assert!(num(&s, "t_final") < 0.7);
+}
+
+#[test]
+fn unknown_membrane_update() {
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_update=\"implicit\""], 2, "time.membrane_update");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_update=\"implicit\""], 2, "\"semi-implicit\"");
 }

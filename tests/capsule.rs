@@ -106,3 +106,37 @@ fn shear_flow_coarse() {
     let (d3, _) = run_case("shear_flow_coarse.toml", 1, "shear_np1_short", &["--set", "time.t_end=0.02"]);
     assert_series_equal(&d3, &d2, 1e-6);
 }
+
+/// The semi-implicit membrane update carries a stiff capsule (Ca_s = 0.005, coarse channel) at
+/// Δt = 1e-3 s, 16× the explicit-coupling estimate, where the explicit update fails within a
+/// few steps (exit 3). Halving Δt twice, ΔP at t = 0.7 s (the capsule pressed into the throat)
+/// converges at first order, as backward Euler does: the ratio of successive differences is
+/// about 2 (1.79 measured; 2.02 for the next halving).
+#[test]
+fn semi_implicit_membrane_update_converges_at_first_order() {
+    let stiff = ["--set", "capsule.ca_s=0.005", "--set", "time.t_end=0.7"];
+    let out = out_dir("stiff_explicit");
+    let o = out.display().to_string();
+    let c = case("constricted_channel_coarse.toml");
+    let mut args = vec!["run", c.as_str()];
+    args.extend_from_slice(&stiff);
+    args.extend_from_slice(&["--set", "time.membrane_update=\"explicit\"", "--out", &o]);
+    let r = capflow(1, &args);
+    assert_eq!(r.status.code(), Some(3), "the explicit update should fail: {}", String::from_utf8_lossy(&r.stderr));
+    let mut dp = Vec::new();
+    for (k, dt) in ["1e-3", "5e-4", "2.5e-4"].iter().enumerate() {
+        let set_dt = format!("time.dt={dt}");
+        let mut extra: Vec<&str> = stiff.to_vec();
+        extra.extend_from_slice(&["--set", "time.membrane_update=\"semi-implicit\"", "--set", &set_dt]);
+        let (d, s) = run_case("constricted_channel_coarse.toml", 1, &format!("stiff_si_{k}"), &extra);
+        assert_eq!(s["converged"], true);
+        assert_eq!(s["membrane_update"], "semi-implicit");
+        assert!(num(&s, "volume_change_max").abs() < 1e-9);
+        let (h, rows) = series(&d);
+        let c = h.iter().position(|x| x == "dp").unwrap();
+        dp.push(rows.last().unwrap()[c]);
+    }
+    let ratio = (dp[0] - dp[1]) / (dp[1] - dp[2]);
+    eprintln!("ΔP(t = 0.7 s) at Δt = 1e-3, 5e-4, 2.5e-4 s: {dp:?}; ratio of differences {ratio:.3}");
+    assert!((1.5..2.6).contains(&ratio), "ratio {ratio}: not first order");
+}

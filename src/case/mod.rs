@@ -86,6 +86,8 @@ pub struct Case {
     pub capsule: Option<CapsuleParams>,
     /// Transient runs start from rest (true) or from the steady single-phase flow.
     pub start_rest: bool,
+    /// `time.membrane_update = "semi-implicit"` (true) or `"explicit"` (false, default).
+    pub membrane_semi_implicit: bool,
     pub reuse_jacobian: bool,
     pub refresh_after: usize,
     /// Newton tolerance of steady solves (× the impulsive-start residual).
@@ -121,6 +123,11 @@ impl Case {
     /// Adaptive time stepping (`time.adaptive`).
     pub fn adaptive(&self) -> bool {
         self.file.time.as_ref().and_then(|t| t.adaptive).unwrap_or(false)
+    }
+    /// Semi-implicit membrane update (`time.membrane_update = "semi-implicit"`; default
+    /// "explicit").
+    pub fn membrane_semi_implicit(&self) -> bool {
+        self.membrane_semi_implicit
     }
     /// Whether a transient run starts from rest (otherwise from the steady single-phase flow).
     pub fn start_from_rest(&self) -> bool {
@@ -354,6 +361,7 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         time,
         capsule: None,
         start_rest: true,
+        membrane_semi_implicit: false,
         reuse_jacobian,
         refresh_after,
         tolerance,
@@ -371,6 +379,13 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         Some("rest") => true,
         Some("steady") => false,
         Some(other) => return input(format!("time.start = {other:?}: allowed are \"rest\" and \"steady\"")),
+    };
+    case.membrane_semi_implicit = match file.time.as_ref().and_then(|t| t.membrane_update.as_deref()) {
+        Some("semi-implicit") => true,
+        None | Some("explicit") => false,
+        Some(other) => {
+            return input(format!("time.membrane_update = {other:?}: allowed are \"explicit\" and \"semi-implicit\""))
+        }
     };
     Ok(case)
 }

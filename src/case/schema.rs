@@ -113,6 +113,12 @@ pub struct TimeSection {
     /// (default false: a failed step ends the run with exit 3).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub adaptive: Option<bool>,
+    /// Membrane update: "explicit" (default; RK4 in the frozen velocity field, the thesis's
+    /// scheme, stable only for Δt below the explicit-coupling limit) or "semi-implicit" (the
+    /// same RK4 followed by an implicit correction for the membrane stiffness, see
+    /// `membrane::stiffness`; stiff capsules at the thesis Δt).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub membrane_update: Option<String>,
 }
 
 /// Solver policy (all optional).

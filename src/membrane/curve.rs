@@ -167,23 +167,21 @@ impl Membrane {
             .collect()
     }
 
-    /// Unit tangent t1 per segment, from point e to e+1 (zero for a zero-length segment).
+    /// Unit tangent t1 of segment e, from point e to e+1 (zero for a zero-length segment).
+    pub fn tangent(&self, e: usize) -> [f64; 2] {
+        let (a, b) = self.segment(e);
+        let d = [self.points[b][0] - self.points[a][0], self.points[b][1] - self.points[a][1]];
+        let l = d[0].hypot(d[1]);
+        if l > 0.0 {
+            [d[0] / l, d[1] / l]
+        } else {
+            [0.0, 0.0]
+        }
+    }
+
+    /// Unit tangent t1 per segment.
     pub fn tangents(&self) -> Vec<[f64; 2]> {
-        (0..self.n_segments())
-            .map(|e| {
-                let (a, b) = self.segment(e);
-                let d = [
-                    self.points[b][0] - self.points[a][0],
-                    self.points[b][1] - self.points[a][1],
-                ];
-                let l = d[0].hypot(d[1]);
-                if l > 0.0 {
-                    [d[0] / l, d[1] / l]
-                } else {
-                    [0.0, 0.0]
-                }
-            })
-            .collect()
+        (0..self.n_segments()).map(|e| self.tangent(e)).collect()
     }
 
     /// Outward unit normal per segment, n = (t_y, −t_x) (both topologies run counter-clockwise

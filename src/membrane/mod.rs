@@ -9,6 +9,8 @@
 //!   tangents and normals.
 //! - [`remesh`]: the dynamic membrane grid (split long / merge short segments, carrying the
 //!   reference length and radius so no spurious stress appears).
+//! - [`stiffness`]: the tangent stiffness ∂G/∂X of the point forces and the grid-scale
+//!   mobility, for the semi-implicit membrane update.
 //! - [`metrics`]: enclosed area/volume, centroid, extents, D_xy and θ, the area/volume
 //!   correction and the film thickness to the wall.
 //!
@@ -18,5 +20,6 @@ pub mod curve;
 pub mod laws;
 pub mod metrics;
 pub mod remesh;
+pub mod stiffness;
 
 pub use curve::{Membrane, Topology};

@@ -43,27 +43,27 @@ pub struct RemeshReport {
     pub merged: usize,
 }
 
-/// Remesh with a local maximum length: a segment whose midpoint is X is split if longer than
-/// `max_length(X)` and merged if shorter than `min_fraction × max_length(X)` (callers use
-/// `min_fraction = 0.2`). `split` counts the segments that were split, `merged` the points
-/// removed. Non-finite or non-positive thresholds disable splitting there.
+/// Remesh with a local maximum length: a segment with midpoint X and unit tangent t is split
+/// if longer than `max_length(X, t)` and merged if shorter than `min_fraction × max_length(X, t)`.
+/// `split` counts the segments that were split, `merged` the points removed. Non-finite or
+/// non-positive thresholds disable splitting there.
 pub fn remesh(
     m: &mut Membrane,
-    max_length: impl Fn([f64; 2]) -> f64,
+    max_length: impl Fn([f64; 2], [f64; 2]) -> f64,
     min_fraction: f64,
 ) -> RemeshReport {
-    remesh_with(m, |x| {
-        let l = max_length(x);
+    remesh_with(m, |x, t| {
+        let l = max_length(x, t);
         (l, min_fraction * l)
     })
 }
 
 /// Remesh with constant thresholds (`p.max_length`, `p.min_length`).
 pub fn remesh_uniform(m: &mut Membrane, p: &RemeshParams) -> RemeshReport {
-    remesh_with(m, |_| (p.max_length, p.min_length))
+    remesh_with(m, |_, _| (p.max_length, p.min_length))
 }
 
-fn remesh_with(m: &mut Membrane, thresholds: impl Fn([f64; 2]) -> (f64, f64)) -> RemeshReport {
+fn remesh_with(m: &mut Membrane, thresholds: impl Fn([f64; 2], [f64; 2]) -> (f64, f64)) -> RemeshReport {
     debug_assert_eq!(m.ref_length.len(), m.n_segments());
     debug_assert_eq!(m.ref_radius.len(), m.n_segments());
     let merged = merge_short(m, &thresholds);
@@ -71,12 +71,12 @@ fn remesh_with(m: &mut Membrane, thresholds: impl Fn([f64; 2]) -> (f64, f64)) ->
     RemeshReport { split, merged }
 }
 
-fn merge_short(m: &mut Membrane, thresholds: &impl Fn([f64; 2]) -> (f64, f64)) -> usize {
+fn merge_short(m: &mut Membrane, thresholds: &impl Fn([f64; 2], [f64; 2]) -> (f64, f64)) -> usize {
     let mut merged = 0;
     let mut e = 0;
     while e < m.n_segments() && m.n_points() > MIN_POINTS {
         let len = m.length(e);
-        let (_, lmin) = thresholds(m.midpoint(e));
+        let (_, lmin) = thresholds(m.midpoint(e), m.tangent(e));
         // NaN-safe: a NaN length or threshold never merges
         let short = len < lmin;
         if !short {
@@ -139,7 +139,7 @@ fn merge_pair(m: &mut Membrane, s: usize) -> usize {
     }
 }
 
-fn split_long(m: &mut Membrane, thresholds: &impl Fn([f64; 2]) -> (f64, f64)) -> usize {
+fn split_long(m: &mut Membrane, thresholds: &impl Fn([f64; 2], [f64; 2]) -> (f64, f64)) -> usize {
     let ns = m.n_segments();
     let mut split = 0;
     let mut points = Vec::with_capacity(m.n_points() + 8);
@@ -149,7 +149,7 @@ fn split_long(m: &mut Membrane, thresholds: &impl Fn([f64; 2]) -> (f64, f64)) ->
         let (a, b) = m.segment(e);
         let (pa, pb) = (m.points[a], m.points[b]);
         let len = dist(pa, pb);
-        let (lmax, _) = thresholds(m.midpoint(e));
+        let (lmax, _) = thresholds(m.midpoint(e), m.tangent(e));
         let k = if lmax.is_finite() && lmax > 0.0 && len > lmax {
             ((len / lmax).ceil() as usize).clamp(2, MAX_PIECES)
         } else {
@@ -221,7 +221,7 @@ mod tests {
             let first_mid = m.midpoint(0);
             let rep = remesh(
                 &mut m,
-                |x| if x == first_mid { lens[0] / 2.5 } else { lmax },
+                |x, _| if x == first_mid { lens[0] / 2.5 } else { lmax },
                 0.0,
             );
             assert!(rep.split > 0 && rep.merged == 0);
@@ -307,7 +307,7 @@ mod tests {
         let front = m.points[0];
         let rear = *m.points.last().unwrap();
         let h = 2.0 * std::f64::consts::PI / 80.0;
-        let rep = remesh(&mut m, |_| 2.0 * h, 0.2);
+        let rep = remesh(&mut m, |_, _| 2.0 * h, 0.2);
         assert_eq!(rep.split, 0);
         assert_eq!(rep.merged, 3);
         assert_eq!(m.n_points(), n_before - 3);
@@ -334,7 +334,7 @@ mod tests {
         let (la, lb) = (m.ref_length[11], m.ref_length[0]);
         let (ra, rb) = (m.ref_radius[11], m.ref_radius[0]);
         let total: f64 = m.ref_length.iter().sum();
-        let rep = remesh(&mut m, |_| 10.0, 0.01);
+        let rep = remesh(&mut m, |_, _| 10.0, 0.01);
         assert_eq!((rep.split, rep.merged), (0, 1));
         assert_eq!(m.n_points(), 11);
         assert_eq!(m.points[0], p1, "point 0 removed, the rest shifted");
@@ -349,7 +349,7 @@ mod tests {
         m.points[0] = [p11[0] + 1e-3, p11[1] + 1e-3];
         let moved = m.points[0];
         let (la, lb) = (m.ref_length[10], m.ref_length[11]);
-        let rep = remesh(&mut m, |_| 10.0, 0.01);
+        let rep = remesh(&mut m, |_, _| 10.0, 0.01);
         assert_eq!(rep.merged, 1);
         assert_eq!(m.points[0], moved);
         assert!((m.ref_length[10] - (la + lb)).abs() < 1e-15);
@@ -358,18 +358,18 @@ mod tests {
     #[test]
     fn never_below_min_points_and_no_op_when_fine() {
         let mut m = Membrane::circle(Topology::OpenHalf, [0.0, 0.0], 1.0, 0.0, 9);
-        let rep = remesh(&mut m, |_| 100.0, 0.5);
+        let rep = remesh(&mut m, |_, _| 100.0, 0.5);
         assert_eq!(m.n_points(), MIN_POINTS);
         assert_eq!(rep.merged, 6);
         assert_eq!(m.points[0], [1.0, 0.0]);
         assert_eq!(m.points[2], [-1.0, 0.0]);
         let mut c = Membrane::circle(Topology::Closed, [0.0, 0.0], 1.0, 0.0, 50);
         let before = c.clone();
-        let rep = remesh(&mut c, |_| 1.0, 0.05);
+        let rep = remesh(&mut c, |_, _| 1.0, 0.05);
         assert_eq!((rep.split, rep.merged), (0, 0));
         assert_eq!(c.points, before.points);
         // non-finite thresholds: nothing happens
-        let rep = remesh(&mut c, |_| f64::NAN, 0.2);
+        let rep = remesh(&mut c, |_, _| f64::NAN, 0.2);
         assert_eq!((rep.split, rep.merged), (0, 0));
     }
 }
