@@ -121,9 +121,13 @@ pub fn stiffness(m: &Membrane, force: impl Fn(&Membrane) -> Vec<[f64; 2]>) -> Ve
 }
 
 /// Mobility M_k of the grid-scale membrane modes at each point (velocity per point force):
-/// 1/(4π μ) per unit depth in planar flow; 1/(4π μ r) per radian in axisymmetric flow, with
-/// r not below the mean length ℓ̄ of the two segments at the point (a ring smaller than its own
-/// segments is a compact body, not a sheet; this also covers the end points on the axis).
+/// 1/(4π μ) per unit depth in planar flow; 1/(4π μ r) per radian in axisymmetric flow. A ring
+/// closer to the axis than ℓ̄ (the mean length of the two segments at the point) is not a sheet
+/// but nearly a point force 2π G, whose velocity G/(c μ ℓ̄) (regularised over ℓ̄) exceeds the
+/// sheet value; there r is replaced by r_eff = ℓ̄/(4π) + r (1 − 1/(4π)), which rises linearly
+/// from ℓ̄/(4π) on the axis (M = 1/(μ ℓ̄), an upper bound: overestimating M only damps more)
+/// to ℓ̄ at r = ℓ̄. Without it the end point on the axis oscillates axially (period two in
+/// time) once the front is stretched (Skalak, Ca_s = 0.02, in the throat).
 pub fn grid_mobility(m: &Membrane, measure: Measure, viscosity: f64) -> Vec<f64> {
     let planar = 1.0 / (4.0 * std::f64::consts::PI * viscosity);
     match measure {
@@ -135,7 +139,11 @@ pub fn grid_mobility(m: &Membrane, measure: Measure, viscosity: f64) -> Vec<f64>
                 .map(|p| {
                     let before = if p > 0 { lengths[p - 1] } else { lengths[0] };
                     let after = if p < ns { lengths[p] } else { lengths[ns - 1] };
-                    planar / m.points[p][1].abs().max(0.5 * (before + after))
+                    let lbar = 0.5 * (before + after);
+                    let r = m.points[p][1].abs();
+                    let k = 1.0 / (4.0 * std::f64::consts::PI);
+                    let r_eff = if r >= lbar { r } else { lbar * k + r * (1.0 - k) };
+                    planar / r_eff
                 })
                 .collect()
         }
@@ -276,7 +284,8 @@ mod tests {
         let axi = grid_mobility(&m, Measure::Axisymmetric, mu);
         let r = m.points[16][1];
         assert!((axi[16] * 4.0 * std::f64::consts::PI * mu * r - 1.0).abs() < 1e-12);
-        // end points on the axis: regularised by the segment length, finite
-        assert!(axi[0].is_finite() && axi[0] > axi[16]);
+        // end points on the axis: the point-force bound 1/(μ ℓ̄)
+        let l0 = m.length(0);
+        assert!((axi[0] * mu * l0 - 1.0).abs() < 1e-12, "{}", axi[0] * mu * l0);
     }
 }
