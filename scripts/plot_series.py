@@ -38,7 +38,9 @@ def main():
     for k, d in enumerate(a.dirs):
         rows, s = load(d)
         label = a.label[k] if k < len(a.label) else os.path.basename(os.path.normpath(d))
-        if "mobility_f" in s:
+        if s.get("converged", True) is False:
+            label += f" (failed at t = {float(rows[-1]['t']):.3f} s)"
+        elif "mobility_f" in s:
             label += f" (f = {s['mobility_f']:.3f})"
         t = [float(r["t"]) for r in rows]
         ax1.plot(t, [float(r["dp_over_dpc"]) for r in rows], label=label, lw=1.2)

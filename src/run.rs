@@ -214,6 +214,7 @@ pub fn build_capsule(case: &Case) -> Option<CapsuleStage> {
     let measure = if case.geometry == Geometry::Planar { Measure::Planar } else { Measure::Axisymmetric };
     let mut stage = CapsuleStage::new(membrane, law, measure, c.volume_correction);
     stage.semi_implicit = case.membrane_semi_implicit();
+    stage.membrane_iterations = case.membrane_iterations;
     Some(stage)
 }
 

@@ -75,6 +75,8 @@ pub struct CapsuleStage {
     /// Semi-implicit membrane update (see [`crate::membrane::stiffness`]); false (default):
     /// the thesis's explicit update, stable below [`CapsuleStage::stability_limit`].
     pub semi_implicit: bool,
+    /// Newton iterations of the semi-implicit update (1: linearly implicit).
+    pub membrane_iterations: usize,
 }
 
 impl CapsuleStage {
@@ -89,6 +91,7 @@ impl CapsuleStage {
             split_fraction: 0.5,
             merge_fraction: 0.2,
             semi_implicit: false,
+            membrane_iterations: 1,
         }
     }
 
@@ -151,62 +154,82 @@ impl CapsuleStage {
     }
 
     /// The semi-implicit correction after advection (see [`crate::membrane::stiffness`]):
-    /// solve (I + Δt M K) δ = −Δt M [G(X*) − G(X_k)] for the advected points X* and move them
-    /// by δ. `g_old` = G(X_k), the forces the fluid step used. The 2n × 2n block-tridiagonal
-    /// system is the same on every rank and is solved there with PETSc (LU, options prefix
-    /// `membrane_`); the end points of an open membrane stay on the axis.
+    /// X = X* + Δt M [f(X) − f(X_k)] for the advected points X*, by Newton from X*:
+    /// (I + Δt M K(X)) δ = −[X − X* + Δt M (G(X) − G(X_k))], X += δ, at most
+    /// `membrane_iterations` times (1: the linearly implicit update) or until the residual has
+    /// dropped by 1e-8. `g_old` = G(X_k), the forces the fluid step used; M is taken at X*.
+    /// Each 2n × 2n block-tridiagonal system is the same on every rank and is solved there
+    /// with PETSc (LU, options prefix `membrane_`); the end points of an open membrane stay on
+    /// the axis.
     pub fn semi_implicit_update(&mut self, dt: f64, viscosity: f64, g_old: &[[f64; 2]]) -> Result<()> {
         let n = self.membrane.n_points();
         debug_assert_eq!(g_old.len(), n);
-        let g_new = self.forces();
-        let k = stiffness(&self.membrane, |m| self.forces_of(m));
+        let x_star = self.membrane.points.clone();
         let mob = grid_mobility(&self.membrane, self.measure, viscosity);
         let open = self.membrane.topology == Topology::OpenHalf;
         let pinned = |p: usize, c: usize| open && c == 1 && (p == 0 || p + 1 == n);
         let self_comm = SimpleCommunicator::self_comm();
-        let nnz = vec![6i32; 2 * n];
-        let mut a = Matrix::new_aij(&self_comm, 2 * n, &nnz, &vec![0; 2 * n])?;
-        for b in &k {
-            for r in 0..2 {
-                if pinned(b.row, r) {
-                    continue;
-                }
-                let row = [(2 * b.row + r) as i32];
-                let cols = [(2 * b.col) as i32, (2 * b.col + 1) as i32];
-                let mut v = [dt * mob[b.row] * b.block[r][0], dt * mob[b.row] * b.block[r][1]];
-                if b.row == b.col {
-                    v[r] += 1.0;
-                }
-                a.add_values(&row, &cols, &v)?;
-            }
-        }
-        for p in [0, n - 1] {
-            if pinned(p, 1) {
-                a.add_values(&[(2 * p + 1) as i32], &[(2 * p + 1) as i32], &[1.0])?;
-            }
-        }
-        a.assemble()?;
-        let mut rhs = Vector::new_mpi(&self_comm, 2 * n)?;
-        rhs.write(|r| {
+        let mut first_norm = None;
+        for _ in 0..self.membrane_iterations.max(1) {
+            let g = self.forces();
+            let mut residual = vec![0.0; 2 * n];
             for p in 0..n {
                 for c in 0..2 {
-                    r[2 * p + c] = if pinned(p, c) { 0.0 } else { -dt * mob[p] * (g_new[p][c] - g_old[p][c]) };
+                    if !pinned(p, c) {
+                        residual[2 * p + c] =
+                            self.membrane.points[p][c] - x_star[p][c] + dt * mob[p] * (g[p][c] - g_old[p][c]);
+                    }
                 }
             }
-        })?;
-        let mut delta = rhs.duplicate()?;
-        let mut ksp = Ksp::new(&self_comm)?;
-        ksp.configure_direct_lu("membrane_")?;
-        ksp.set_operators(&a)?;
-        ksp.solve(&rhs, &mut delta)?;
-        delta.read(|d| {
-            for (p, x) in self.membrane.points.iter_mut().enumerate() {
-                x[0] += d[2 * p];
-                x[1] += d[2 * p + 1];
+            let norm = residual.iter().map(|r| r * r).sum::<f64>().sqrt();
+            match first_norm {
+                None => first_norm = Some(norm),
+                Some(r0) if norm <= 1e-8 * r0 => break,
+                _ => {}
             }
-        })?;
-        if self.membrane.points.iter().any(|x| !x[0].is_finite() || !x[1].is_finite()) {
-            return Err(Error::Solve("membrane point not finite after the semi-implicit update".into()));
+            let k = stiffness(&self.membrane, |m| self.forces_of(m));
+            let nnz = vec![6i32; 2 * n];
+            let mut a = Matrix::new_aij(&self_comm, 2 * n, &nnz, &vec![0; 2 * n])?;
+            for b in &k {
+                for r in 0..2 {
+                    if pinned(b.row, r) {
+                        continue;
+                    }
+                    let row = [(2 * b.row + r) as i32];
+                    let cols = [(2 * b.col) as i32, (2 * b.col + 1) as i32];
+                    let mut v = [dt * mob[b.row] * b.block[r][0], dt * mob[b.row] * b.block[r][1]];
+                    if b.row == b.col {
+                        v[r] += 1.0;
+                    }
+                    a.add_values(&row, &cols, &v)?;
+                }
+            }
+            for p in [0, n - 1] {
+                if pinned(p, 1) {
+                    a.add_values(&[(2 * p + 1) as i32], &[(2 * p + 1) as i32], &[1.0])?;
+                }
+            }
+            a.assemble()?;
+            let mut rhs = Vector::new_mpi(&self_comm, 2 * n)?;
+            rhs.write(|r| {
+                for (ri, res) in r.iter_mut().zip(&residual) {
+                    *ri = -res;
+                }
+            })?;
+            let mut delta = rhs.duplicate()?;
+            let mut ksp = Ksp::new(&self_comm)?;
+            ksp.configure_direct_lu("membrane_")?;
+            ksp.set_operators(&a)?;
+            ksp.solve(&rhs, &mut delta)?;
+            delta.read(|d| {
+                for (p, x) in self.membrane.points.iter_mut().enumerate() {
+                    x[0] += d[2 * p];
+                    x[1] += d[2 * p + 1];
+                }
+            })?;
+            if self.membrane.points.iter().any(|x| !x[0].is_finite() || !x[1].is_finite()) {
+                return Err(Error::Solve("membrane point not finite after the semi-implicit update".into()));
+            }
         }
         Ok(())
     }

@@ -217,4 +217,6 @@ fn capsule_at_the_outlet_ends_the_run() {
 fn unknown_membrane_update() {
     expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_update=\"implicit\""], 2, "time.membrane_update");
     expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_update=\"implicit\""], 2, "\"semi-implicit\"");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_iterations=0"], 2, "time.membrane_iterations");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_iterations=0"], 2, "1 to 20");
 }

@@ -140,3 +140,27 @@ fn semi_implicit_membrane_update_converges_at_first_order() {
     eprintln!("ΔP(t = 0.7 s) at Δt = 1e-3, 5e-4, 2.5e-4 s: {dp:?}; ratio of differences {ratio:.3}");
     assert!((1.5..2.6).contains(&ratio), "ratio {ratio}: not first order");
 }
+
+/// A very stiff capsule (Ca_s = 0.001, coarse channel, adaptive Δt from 1e-3 s): the linearly
+/// implicit update (one Newton iteration) fails within the first steps, Newton iterations on
+/// the implicit membrane equation (`time.membrane_iterations = 5`) carry it to t = 0.3 s with
+/// Δt ≥ 2.5e-4 s, 20× the explicit-coupling estimate (1.27e-5 s), the area kept to 1e-9.
+#[test]
+fn newton_iterated_membrane_update_carries_a_very_stiff_capsule() {
+    let base = ["--set", "capsule.ca_s=0.001", "--set", "time.t_end=0.3", "--set", "time.adaptive=true", "--set", "time.membrane_update=\"semi-implicit\""];
+    let out = out_dir("very_stiff_it1");
+    let o = out.display().to_string();
+    let c = case("constricted_channel_coarse.toml");
+    let mut args = vec!["run", c.as_str(), "--out", o.as_str()];
+    args.extend_from_slice(&base);
+    let r = capflow(1, &args);
+    assert_eq!(r.status.code(), Some(3), "one iteration should not suffice: {}", String::from_utf8_lossy(&r.stderr));
+    let mut extra: Vec<&str> = base.to_vec();
+    extra.extend_from_slice(&["--set", "time.membrane_iterations=5"]);
+    let (_, s) = run_case("constricted_channel_coarse.toml", 1, "very_stiff_it5", &extra);
+    assert_eq!(s["converged"], true);
+    assert!((num(&s, "t_final") - 0.3).abs() < 1e-9);
+    assert!(num(&s, "dt_min_used") >= 2.5e-4 - 1e-12, "Δt fell to {}", num(&s, "dt_min_used"));
+    assert!(num(&s, "dt_stability_estimate") < 2e-5);
+    assert!(num(&s, "volume_change_max").abs() < 1e-9);
+}

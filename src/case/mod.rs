@@ -88,6 +88,8 @@ pub struct Case {
     pub start_rest: bool,
     /// `time.membrane_update = "semi-implicit"` (true) or `"explicit"` (false, default).
     pub membrane_semi_implicit: bool,
+    /// `time.membrane_iterations` (1..=20, default 1).
+    pub membrane_iterations: usize,
     pub reuse_jacobian: bool,
     pub refresh_after: usize,
     /// Newton tolerance of steady solves (× the impulsive-start residual).
@@ -362,6 +364,7 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         capsule: None,
         start_rest: true,
         membrane_semi_implicit: false,
+        membrane_iterations: 1,
         reuse_jacobian,
         refresh_after,
         tolerance,
@@ -386,6 +389,11 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         Some(other) => {
             return input(format!("time.membrane_update = {other:?}: allowed are \"explicit\" and \"semi-implicit\""))
         }
+    };
+    case.membrane_iterations = match file.time.as_ref().and_then(|t| t.membrane_iterations) {
+        None => 1,
+        Some(k) if (1..=20).contains(&k) => k as usize,
+        Some(k) => return input(format!("time.membrane_iterations = {k}: allowed are integers 1 to 20")),
     };
     Ok(case)
 }

@@ -119,6 +119,10 @@ pub struct TimeSection {
     /// `membrane::stiffness`; stiff capsules at the thesis Δt).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub membrane_update: Option<String>,
+    /// Newton iterations of the semi-implicit update (default 1, the linearly implicit update;
+    /// more for very stiff membranes, up to 20).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub membrane_iterations: Option<i64>,
 }
 
 /// Solver policy (all optional).
