@@ -150,14 +150,15 @@ fn check_accepts_the_shipped_cases() {
     assert!(out.contains("V̄ = 1.000000e-3"), "{out}");
 }
 
-/// A run that fails (here the coarse constricted capillary at Δt = 1e-3 s, where the stiff
-/// membrane is advanced past the wall) stops with exit 3 naming the step, after writing
-/// everything up to the last good step, with "converged": false in summary.json.
+/// A run that fails (here the coarse constricted capillary at Δt = 1e-3 s with the explicit
+/// membrane update, where the stiff membrane is advanced past the axis or crosses itself)
+/// stops with exit 3 naming the step, after writing everything up to the last good step, with
+/// "converged": false in summary.json.
 #[test]
 fn solver_failure_exits_3_after_flushing() {
     let out = out_dir("fail_exit3");
     let o = out.display().to_string();
-    expect_exit(1, &["run", &case("constricted_capillary_coarse.toml"), "--set", "time.dt=1e-3", "--out", &o], 3, "step");
+    expect_exit(1, &["run", &case("constricted_capillary_coarse.toml"), "--set", "time.dt=1e-3", "--set", "time.membrane_update=\"explicit\"", "--out", &o], 3, "step");
     let s = summary(&out);
     assert_eq!(s["converged"], false);
     let why = s["failure"].as_str().unwrap();
