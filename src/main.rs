@@ -242,6 +242,13 @@ fn describe(c: &Case) -> String {
             "  capsule       a = {:.4e} m, α = {}, Gs = {:.4e} N/m, Ca_s = {}, law {:?}, ν = {}, h = {:e} m, centre ({:.4e}, {:.4e}), {} points\n",
             k.radius, k.preinflation, k.shear_modulus, k.ca_s, k.law, k.poisson, k.thickness, k.center[0], k.center[1], k.points
         );
+        if c.time.is_some() {
+            s += &if c.membrane_semi_implicit() {
+                format!("  membrane      semi-implicit update, {} Newton iteration(s)\n", c.membrane_iterations)
+            } else {
+                "  membrane      explicit update (RK4 in the frozen velocity)\n".to_string()
+            };
+        }
     }
     if !c.petsc_options.is_empty() {
         s += &format!("  petsc         {}\n", c.petsc_options);
