@@ -480,7 +480,7 @@ pub fn run_transient(
         // the explicit-coupling limit bounds Δt of the explicit update; for both updates it
         // measures how stiff the membrane is now (for lifting the adaptive ceiling)
         let stiffness_limit = match capsule.as_deref() {
-            Some(c) if c.is_stiff() => c.stability_limit(ctl.viscosity),
+            Some(c) if c.is_stiff() && (ctl.adaptive || !c.semi_implicit) => c.stability_limit(ctl.viscosity),
             _ => f64::MAX,
         };
         let limit = match capsule.as_deref() {

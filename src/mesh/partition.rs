@@ -67,13 +67,14 @@ impl DofLayout {
     pub fn my_elem_cols(&self) -> (usize, usize) {
         self.elem_cols[self.rank]
     }
-    /// Rank owning node column i.
+    /// Rank owning node column i (the slabs are contiguous and ordered; a column past the
+    /// last slab belongs to the last rank).
     pub fn column_owner(&self, i: usize) -> usize {
-        self.node_cols.iter().position(|&(c0, c1)| i >= c0 && i < c1).expect("node column in range")
+        self.node_cols.partition_point(|&(_, c1)| c1 <= i).min(self.node_cols.len() - 1)
     }
-    /// Rank owning element column ex.
+    /// Rank owning element column ex (as [`DofLayout::column_owner`]).
     pub fn element_owner(&self, ex: usize) -> usize {
-        self.elem_cols.iter().position(|&(e0, e1)| ex >= e0 && ex < e1).expect("element column in range")
+        self.elem_cols.partition_point(|&(_, e1)| e1 <= ex).min(self.elem_cols.len() - 1)
     }
     /// Global index of velocity component c at node (i, j).
     pub fn velocity_dof(&self, i: usize, j: usize, c: usize) -> usize {
