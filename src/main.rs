@@ -249,6 +249,16 @@ fn describe(c: &Case) -> String {
                 "  membrane      explicit update (RK4 in the frozen velocity)\n".to_string()
             };
         }
+        if k.tension_field {
+            s += "  membrane      tension field: compressive tensions relaxed (wrinkling)\n";
+        }
+        if k.wall_contact > 0.0 {
+            s += &format!(
+                "  wall contact  repulsion within {} of the radial element size, p = Gs/a (δ/d − 1)² = {:.4e} Pa (δ/d − 1)²\n",
+                k.wall_contact,
+                k.shear_modulus / k.radius
+            );
+        }
     }
     if !c.petsc_options.is_empty() {
         s += &format!("  petsc         {}\n", c.petsc_options);

@@ -12,6 +12,7 @@ use crate::output::{write_json_atomic, FieldMesh, FieldWriter, SeriesWriter};
 use crate::petsc::Petsc;
 use crate::stepper::{self, CapsuleStage, PhaseTimes};
 use crate::membrane::laws::{prestress_axisymmetric, prestress_planar, LawParams};
+use crate::membrane::contact::WallContact;
 use crate::membrane::metrics::{min_wall_gap, Measure};
 use crate::membrane::{Membrane, Topology};
 use crate::output::{Checkpoint, Polyline};
@@ -215,6 +216,17 @@ pub fn build_capsule(case: &Case) -> Option<CapsuleStage> {
     let mut stage = CapsuleStage::new(membrane, law, measure, c.volume_correction);
     stage.semi_implicit = case.membrane_semi_implicit();
     stage.membrane_iterations = case.membrane_iterations;
+    stage.tension_field = c.tension_field;
+    if c.wall_contact > 0.0 && c.shear_modulus > 0.0 {
+        let wall_case = case.clone();
+        stage.contact = Some(WallContact {
+            range_fraction: c.wall_contact,
+            pressure_scale: c.shear_modulus / c.radius,
+            ney: case.ney,
+            length: case.length,
+            wall: Box::new(move |x| wall_case.wall(x)),
+        });
+    }
     Some(stage)
 }
 
@@ -593,6 +605,8 @@ fn capsule_summary(case: &Case, c: &CapsuleStage, summary: &mut Map<String, Valu
     summary.insert("volume_correction".into(), json!(if c.volume_correction { "on" } else { "off" }));
     summary.insert("membrane_update".into(), json!(if case.membrane_semi_implicit() { "semi-implicit" } else { "explicit" }));
     summary.insert("membrane_points_initial".into(), json!(c.membrane.points.len()));
+    summary.insert("tension_field".into(), json!(c.tension_field));
+    summary.insert("wall_contact".into(), json!(c.contact.as_ref().map_or(0.0, |w| w.range_fraction)));
 }
 
 /// Write `checkpoint.h5` (atomically, by rank 0): the fluid state, the predictor's previous

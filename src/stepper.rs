@@ -8,8 +8,9 @@
 use crate::error::{Error, Result};
 use crate::flow::FlowSolver;
 use crate::ib::{coupling, point_forces, point_forces_axisymmetric, Locator};
-use crate::membrane::laws::{planar_tension, tensions, LawParams};
-use crate::membrane::metrics::{conserve_volume, metrics, Measure, Metrics};
+use crate::membrane::contact::WallContact;
+use crate::membrane::laws::{planar_tension, relaxed_planar_tension, relaxed_tensions, tensions, LawParams};
+use crate::membrane::metrics::{conserve_volume, conserve_volume_weighted, metrics, Measure, Metrics};
 use crate::membrane::remesh::{remesh, RemeshReport};
 use crate::membrane::stiffness::{grid_mobility, stiffness};
 use crate::petsc::{Ksp, Matrix, Vector};
@@ -77,6 +78,10 @@ pub struct CapsuleStage {
     pub semi_implicit: bool,
     /// Newton iterations of the semi-implicit update (1: linearly implicit).
     pub membrane_iterations: usize,
+    /// Wall repulsion for films thinner than the mesh (`capsule.wall_contact`; None: off).
+    pub contact: Option<WallContact>,
+    /// Tension-field relaxation of compressive tensions (`capsule.tension_field`).
+    pub tension_field: bool,
 }
 
 impl CapsuleStage {
@@ -92,6 +97,8 @@ impl CapsuleStage {
             merge_fraction: 0.2,
             semi_implicit: false,
             membrane_iterations: 1,
+            contact: None,
+            tension_field: false,
         }
     }
 
@@ -105,11 +112,29 @@ impl CapsuleStage {
     pub fn t1_t2(&self) -> Vec<(f64, f64)> {
         let l1 = self.membrane.stretch();
         match self.measure {
-            Measure::Planar => l1.iter().map(|&l| (planar_tension(&self.law, l), 0.0)).collect(),
+            Measure::Planar => l1.iter().map(|&l| (self.planar_law(l), 0.0)).collect(),
             Measure::Axisymmetric => {
                 let l2 = self.membrane.hoop_stretch();
-                l1.iter().zip(&l2).map(|(&a, &b)| tensions(&self.law, a, b)).collect()
+                l1.iter().zip(&l2).map(|(&a, &b)| self.law(a, b)).collect()
             }
+        }
+    }
+
+    /// The axisymmetric law, relaxed by the tension field when that is on.
+    fn law(&self, lambda1: f64, lambda2: f64) -> (f64, f64) {
+        if self.tension_field {
+            relaxed_tensions(&self.law, lambda1, lambda2)
+        } else {
+            tensions(&self.law, lambda1, lambda2)
+        }
+    }
+
+    /// The planar law, relaxed by the tension field when that is on.
+    fn planar_law(&self, lambda1: f64) -> f64 {
+        if self.tension_field {
+            relaxed_planar_tension(&self.law, lambda1)
+        } else {
+            planar_tension(&self.law, lambda1)
         }
     }
 
@@ -128,13 +153,26 @@ impl CapsuleStage {
         self.forces_of(&self.membrane)
     }
 
-    /// The point forces of membrane `m` (this capsule's law and measure).
+    /// The point forces of membrane `m` (this capsule's law and measure), with the wall
+    /// repulsion of [`crate::membrane::contact`] when it is on.
     fn forces_of(&self, m: &Membrane) -> Vec<[f64; 2]> {
+        let mut g = self.elastic_forces_of(m);
+        if let Some(c) = &self.contact {
+            for (gk, ck) in g.iter_mut().zip(c.forces(m, self.measure)) {
+                gk[0] += ck[0];
+                gk[1] += ck[1];
+            }
+        }
+        g
+    }
+
+    /// The elastic point forces of membrane `m`: eq. 4-8 (planar) or eq. 4-15 (axisymmetric).
+    fn elastic_forces_of(&self, m: &Membrane) -> Vec<[f64; 2]> {
         let h = self.law.thickness;
         let l1 = m.stretch();
         match self.measure {
             Measure::Planar => {
-                let tension: Vec<f64> = l1.iter().map(|&l| planar_tension(&self.law, l) * h).collect();
+                let tension: Vec<f64> = l1.iter().map(|&l| self.planar_law(l) * h).collect();
                 point_forces(&tension, &m.tangents(), m.points.len(), m.topology == Topology::Closed)
             }
             Measure::Axisymmetric => {
@@ -144,7 +182,7 @@ impl CapsuleStage {
                 let mut mer = Vec::with_capacity(ns);
                 let mut hoop = Vec::with_capacity(ns);
                 for e in 0..ns {
-                    let (t1, t2) = tensions(&self.law, l1[e], l2[e]);
+                    let (t1, t2) = self.law(l1[e], l2[e]);
                     mer.push(t1 * m.midpoint(e)[1] * h);
                     hoop.push(t2 * h * lengths[e]);
                 }
@@ -287,12 +325,14 @@ impl CapsuleStage {
     /// explicitly, so a step must stay below the relaxation time of its shortest segment,
     /// Δt ≲ 4 μ Δs_min / (K + T_max h), K = E h/(1 − ν²) the stretching stiffness and T_max h
     /// the largest tension (which stiffens the transverse modes as the capsule is pulled
-    /// through a throat). The factor 4 is calibrated on the coarse channel and capillary runs.
+    /// through a throat), plus the wall repulsion's stiffness where it acts. The factor 4 is
+    /// calibrated on the coarse channel and capillary runs.
     pub fn stability_limit(&self, viscosity: f64) -> f64 {
         let h = self.law.thickness;
         let k = self.law.young_modulus() * h / (1.0 - self.law.poisson * self.law.poisson);
         let tmax = self.t1_t2().iter().fold(0.0f64, |a, t| a.max(t.0.abs()).max(t.1.abs()));
-        let stiff = k + tmax * h;
+        let contact = self.contact.as_ref().map_or(0.0, |c| c.stiffness_scale(&self.membrane));
+        let stiff = k + tmax * h + contact;
         if !(stiff > 0.0) {
             return f64::MAX;
         }
@@ -364,10 +404,17 @@ impl CapsuleStage {
         Ok(cut)
     }
 
-    /// Uniform normal shift restoring the enclosed area/volume; returns the shift (m).
+    /// Normal shift restoring the enclosed area/volume, uniform, or faded out where the
+    /// membrane is within the wall repulsion's range; returns the shift (m).
     pub fn correct(&mut self) -> f64 {
         if self.volume_correction {
-            conserve_volume(&mut self.membrane, self.target, self.measure)
+            match &self.contact {
+                None => conserve_volume(&mut self.membrane, self.target, self.measure),
+                Some(c) => {
+                    let w = c.correction_weights(&self.membrane);
+                    conserve_volume_weighted(&mut self.membrane, self.target, self.measure, &w)
+                }
+            }
         } else {
             0.0
         }

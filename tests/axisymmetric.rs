@@ -86,3 +86,37 @@ fn constricted_capillary_semi_implicit_at_large_dt() {
     assert!(rel(peak(&big), peak(&fine)) < 2e-3);
     assert!(num(&big, "volume_change_max").abs() < 1e-3);
 }
+
+/// A stiff Skalak capsule (Ca_s = 0.05) on the coarse capillary rebounds against the diverging
+/// wall past the throat in a film far thinner than the radial element (26 µm there): without
+/// the wall repulsion (`capsule.wall_contact = 0`) a rim point is pushed through the wall
+/// (exit 3, t ≈ 0.79 s); with the case's `capsule.wall_contact = 0.5` the film stays open, the
+/// run reaches t_end and the volume is kept.
+#[test]
+fn wall_contact_keeps_the_film_open() {
+    let base = ["--set", "capsule.ca_s=0.05", "--set", "capsule.law=\"skalak\""];
+    let out = out_dir("ax_contact_off");
+    let o = out.display().to_string();
+    let c = case("constricted_capillary_coarse.toml");
+    let mut args = vec!["run", c.as_str(), "--out", o.as_str(), "--set", "time.t_end=0.8", "--set", "capsule.wall_contact=0"];
+    args.extend_from_slice(&base);
+    let r = capflow(1, &args);
+    let err = String::from_utf8_lossy(&r.stderr).to_string();
+    assert_eq!(r.status.code(), Some(3), "without the repulsion the film should close: {err}");
+    assert!(err.contains("left the fluid domain"), "{err}");
+    let off = summary(&out);
+    assert!(num(&off, "h_min") < 0.0);
+
+    let mut extra = base.to_vec();
+    extra.extend_from_slice(&["--set", "capsule.wall_contact=0.5"]);
+    let (_, on) = run_case("constricted_capillary_coarse.toml", 1, "ax_contact_on", &extra);
+    assert_eq!(on["converged"], true);
+    assert_eq!(on["wall_contact"], 0.5);
+    assert!((num(&on, "t_final") - 1.0).abs() < 1e-9);
+    // the film stays open: above δ/50 (the cap of the repulsion) of the smallest range
+    // 0.5 · R0 / n_y = 10.75 µm
+    let h = num(&on, "h_min");
+    eprintln!("h_min with the repulsion: {h:.3e} m");
+    assert!(h > 10.75e-6 / 50.0, "film {h} m");
+    assert!(num(&on, "volume_change_max").abs() < 1e-3);
+}

@@ -221,3 +221,11 @@ fn unknown_membrane_update() {
     expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_iterations=0"], 2, "time.membrane_iterations");
     expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_iterations=0"], 2, "1 to 20");
 }
+
+#[test]
+fn wall_contact_out_of_range_or_in_the_shear_box() {
+    expect_exit(1, &["check", &case("constricted_capillary_coarse.toml"), "--set", "capsule.wall_contact=1.5"], 2, "capsule.wall_contact = 1.5");
+    expect_exit(1, &["check", &case("constricted_capillary_coarse.toml"), "--set", "capsule.wall_contact=-0.1"], 2, "allowed 0 (off) ..= 1");
+    expect_exit(1, &["check", &case("shear_flow_coarse.toml"), "--set", "capsule.wall_contact=0.5"], 2, "not shear_box");
+    expect_exit(1, &["check", &case("straight_capillary_coarse.toml"), "--set", "capsule.tension_field=1"], 2, "tension_field");
+}

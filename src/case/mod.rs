@@ -57,6 +57,10 @@ pub struct CapsuleParams {
     pub center: [f64; 2],
     pub points: usize,
     pub volume_correction: bool,
+    /// Range c of the wall repulsion, δ = c H(x)/n_y (0: off; see `membrane::contact`).
+    pub wall_contact: f64,
+    /// Tension-field relaxation (see `membrane::laws::relaxed_tensions`).
+    pub tension_field: bool,
 }
 
 /// A validated case with every derived dimensional parameter.
@@ -472,6 +476,20 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
         Some(n) if (16..=100_000).contains(&n) => n as usize,
         Some(n) => return input(format!("capsule.points = {n}: too few or too many; allowed 16..=100000")),
     };
+    let wall_contact = match c.wall_contact {
+        None => 0.0,
+        Some(v) if shear && v != 0.0 => {
+            return input(format!(
+                "capsule.wall_contact = {v}: the wall repulsion is for the channel and capillary scenes, not shear_box (allowed: 0)"
+            ))
+        }
+        Some(v) if (0.0..=1.0).contains(&v) => v,
+        Some(v) => {
+            return input(format!(
+                "capsule.wall_contact = {v}: the range of the wall repulsion as a fraction of the radial element size; allowed 0 (off) ..= 1"
+            ))
+        }
+    };
     let center = if shear {
         [
             c.center_x.unwrap_or(case.length / 2.0),
@@ -528,6 +546,8 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
         center,
         points,
         volume_correction: c.volume_correction.unwrap_or(true),
+        wall_contact,
+        tension_field: c.tension_field.unwrap_or(false),
     })
 }
 

@@ -98,6 +98,12 @@ pub struct CapsuleSection {
     pub points: Option<i64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub volume_correction: Option<bool>,
+    /// Tension-field relaxation of compressive membrane tensions (default false).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tension_field: Option<bool>,
+    /// Range of the wall repulsion as a fraction of the radial element size (0 = off).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_contact: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

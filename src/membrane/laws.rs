@@ -122,6 +122,76 @@ pub fn planar_out_of_plane(p: &LawParams, lambda1: f64) -> f64 {
     }
 }
 
+/// Tension-field relaxation of [`tensions`] (Pipkin's relaxed energy, SPEC `capsule.tension_field`):
+/// a membrane without bending stiffness cannot carry compression, it wrinkles instead.
+///
+/// - taut (T1 ≥ 0, T2 ≥ 0): the law's (T1, T2);
+/// - wrinkled across direction 1 (λ1 below its natural width w1(λ2), the root of
+///   T1(w1, λ2) = 0, and T2(w1, λ2) > 0): (0, T2(w1, λ2)) — the uniaxial tension of the
+///   wrinkled sheet, whose smeared stretch λ1 < w1 costs nothing; likewise across 2;
+/// - slack (neither uniaxial state in tension): (0, 0).
+///
+/// The relaxed tensions are continuous in (λ1, λ2) and equal the law's wherever both are
+/// tensile. Natural widths come from bisection of T1 (resp. T2), increasing in its own
+/// stretch for the three laws, to 1e-14 relative; Neo-Hookean's is w1 = λ2^(−1/2) exactly
+/// (unit test).
+pub fn relaxed_tensions(p: &LawParams, lambda1: f64, lambda2: f64) -> (f64, f64) {
+    let (t1, t2) = tensions(p, lambda1, lambda2);
+    if t1 >= 0.0 && t2 >= 0.0 {
+        return (t1, t2);
+    }
+    if t1 < 0.0 {
+        if let Some(w1) = natural_width(|l| tensions(p, l, lambda2).0, lambda1) {
+            let t2u = tensions(p, w1, lambda2).1;
+            if t2u > 0.0 {
+                return (0.0, t2u);
+            }
+        }
+    }
+    if t2 < 0.0 {
+        if let Some(w2) = natural_width(|l| tensions(p, lambda1, l).1, lambda2) {
+            let t1u = tensions(p, lambda1, w2).0;
+            if t1u > 0.0 {
+                return (t1u, 0.0);
+            }
+        }
+    }
+    (0.0, 0.0)
+}
+
+/// The stretch w > `below` at which the increasing function `t` changes sign (t(below) < 0),
+/// by bracketing (doubling) and bisection; None when no sign change is found up to 2⁸·below.
+fn natural_width(t: impl Fn(f64) -> f64, below: f64) -> Option<f64> {
+    let mut lo = below;
+    let mut hi = below * 2.0;
+    let mut k = 0;
+    while t(hi) < 0.0 {
+        lo = hi;
+        hi *= 2.0;
+        k += 1;
+        if k > 8 {
+            return None;
+        }
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if t(mid) < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo <= 1e-14 * hi {
+            break;
+        }
+    }
+    Some(0.5 * (lo + hi))
+}
+
+/// The planar law with tension-field relaxation: max(T1, 0) (the strip is uniaxial).
+pub fn relaxed_planar_tension(p: &LawParams, lambda1: f64) -> f64 {
+    planar_tension(p, lambda1).max(0.0)
+}
+
 /// Isotropic prestress T0(α) (Pa) of the inflated sphere, λ1 = λ2 = 1 + α (fig. 3.5):
 /// Hooke E/(1−ν) ((1+α)² − 1)/2; Skalak G[(λ² − 1) + C λ²(λ⁴ − 1)];
 /// Neo-Hookean G(1 − λ⁻⁶).
@@ -151,6 +221,39 @@ mod tests {
     use super::*;
 
     const LAWS: [Law; 3] = [Law::Hooke, Law::Skalak, Law::NeoHookean];
+
+    #[test]
+    fn tension_field_relaxation() {
+        for law in LAWS {
+            let p = params(law, 0.499);
+            // taut: unchanged
+            assert_eq!(relaxed_tensions(&p, 1.2, 1.1), tensions(&p, 1.2, 1.1), "{law:?}");
+            // slack: both stretches below one
+            assert_eq!(relaxed_tensions(&p, 0.9, 0.95), (0.0, 0.0), "{law:?}");
+            // wrinkled across 1 and across 2 (symmetric laws)
+            let (a1, a2) = relaxed_tensions(&p, 0.7, 1.3);
+            let (b1, b2) = relaxed_tensions(&p, 1.3, 0.7);
+            assert_eq!(a1, 0.0);
+            assert!(a2 > 0.0 && (a2 - b1).abs() < 1e-12 * a2 && b2 == 0.0, "{law:?}: {a2} {b1} {b2}");
+            // the uniaxial tension is the law's at the natural width, where T1 vanishes
+            let g = p.shear_stress_modulus();
+            let w = natural_width(|l| tensions(&p, l, 1.3).0, 0.7).unwrap();
+            assert!(tensions(&p, w, 1.3).0.abs() < 1e-10 * g, "{law:?}");
+            assert!((tensions(&p, w, 1.3).1 - a2).abs() < 1e-12 * a2);
+            // continuous across the taut/wrinkled boundary λ1 = w
+            let below = relaxed_tensions(&p, w * (1.0 - 1e-7), 1.3);
+            let above = relaxed_tensions(&p, w * (1.0 + 1e-7), 1.3);
+            assert!((below.0 - above.0).abs() < 1e-5 * g && (below.1 - above.1).abs() < 1e-5 * g, "{law:?}");
+        }
+        // Neo-Hookean natural width λ2^(−1/2)
+        let p = params(Law::NeoHookean, 0.5);
+        for l2 in [0.8, 1.2, 1.6] {
+            let w = natural_width(|l| tensions(&p, l, l2).0, 0.3).unwrap();
+            assert!((w - 1.0 / l2.sqrt()).abs() < 1e-12, "{l2}: {w}");
+        }
+        assert_eq!(relaxed_planar_tension(&p, 0.9), 0.0);
+        assert_eq!(relaxed_planar_tension(&p, 1.1), planar_tension(&p, 1.1));
+    }
 
     fn params(law: Law, nu: f64) -> LawParams {
         LawParams {

@@ -251,10 +251,21 @@ fn value_and_gradient(m: &Membrane, measure: Measure) -> (f64, Vec<[f64; 2]>) {
 /// stay on y = 0. At most 5 iterations, stopping when |target − A| < 1e-12 |target|. Returns
 /// the total δ applied (m); 0 and no change for a non-positive or non-finite target.
 pub fn conserve_volume(m: &mut Membrane, target: f64, measure: Measure) -> f64 {
+    let weights = vec![1.0; m.points.len()];
+    conserve_volume_weighted(m, target, measure, &weights)
+}
+
+/// The normal shift of [`conserve_volume`] distributed with weights w_k ∈ [0, 1]:
+/// X_k += δ w_k n_k, dA/dδ = Σ_k w_k ∇_k A · n_k. Points with w_k = 0 (a membrane pressed
+/// against a wall, see [`crate::membrane::contact`]) are not moved; returns δ, the shift of
+/// the points with w_k = 1, and changes nothing when every weight is zero.
+pub fn conserve_volume_weighted(m: &mut Membrane, target: f64, measure: Measure, weights: &[f64]) -> f64 {
     if !(target.is_finite() && target > 0.0) || m.points.len() < 3 {
         return 0.0;
     }
-    let normals = m.point_normals();
+    debug_assert_eq!(weights.len(), m.points.len());
+    let normals: Vec<[f64; 2]> =
+        m.point_normals().iter().zip(weights).map(|(n, w)| [w * n[0], w * n[1]]).collect();
     let mut total = 0.0;
     for _ in 0..5 {
         let (val, grad) = value_and_gradient(m, measure);
@@ -502,6 +513,28 @@ mod tests {
         assert_eq!(m.points.last().unwrap()[1], 0.0);
         // nothing to do
         assert_eq!(conserve_volume(&mut m, f64::NAN, Measure::Planar), 0.0);
+    }
+
+    #[test]
+    fn weighted_correction_leaves_zero_weight_points_in_place() {
+        let a = 1.0;
+        let mut m = Membrane::circle(Topology::OpenHalf, [0.0, 0.0], 0.99 * a, 0.0, 200);
+        let target = 4.0 / 3.0 * PI * a * a * a;
+        // hold the points of the upper quarter (a membrane pressed against a wall above)
+        let w: Vec<f64> = m.points.iter().map(|p| if p[1] > 0.9 { 0.0 } else { 1.0 }).collect();
+        let held: Vec<[f64; 2]> = m.points.iter().zip(&w).filter(|(_, &w)| w == 0.0).map(|(p, _)| *p).collect();
+        assert!(held.len() > 10);
+        let delta = conserve_volume_weighted(&mut m, target, Measure::Axisymmetric, &w);
+        let v = metrics(&m, Measure::Axisymmetric).area_or_volume;
+        assert!(((v - target) / target).abs() < 1e-12);
+        let after: Vec<[f64; 2]> = m.points.iter().zip(&w).filter(|(_, &w)| w == 0.0).map(|(p, _)| *p).collect();
+        assert_eq!(held, after);
+        // the free membrane moves further than the uniform shift of the whole would
+        assert!(delta > 0.0105 * a, "δ = {delta}");
+        let mut none = Membrane::circle(Topology::OpenHalf, [0.0, 0.0], 0.99 * a, 0.0, 50);
+        let before = none.points.clone();
+        assert_eq!(conserve_volume_weighted(&mut none, target, Measure::Axisymmetric, &vec![0.0; 50]), 0.0);
+        assert_eq!(none.points, before);
     }
 
     #[test]

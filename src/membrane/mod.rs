@@ -11,11 +11,14 @@
 //!   reference length and radius so no spurious stress appears).
 //! - [`stiffness`]: the tangent stiffness ∂G/∂X of the point forces and the grid-scale
 //!   mobility, for the semi-implicit membrane update.
+//! - [`contact`]: the short-range wall repulsion standing in for lubrication films thinner
+//!   than the mesh (`capsule.wall_contact`).
 //! - [`metrics`]: enclosed area/volume, centroid, extents, D_xy and θ, the area/volume
 //!   correction and the film thickness to the wall.
 //!
 //! Everything here is plain Rust on `f64` and is replicated on every rank.
 
+pub mod contact;
 pub mod curve;
 pub mod laws;
 pub mod metrics;

@@ -1,0 +1,232 @@
+//! Short-range wall repulsion: the lubrication pressure of films thinner than the mesh.
+//!
+//! The fluid mesh resolves a lubrication film between the membrane and the wall only while
+//! the film spans a good part of the element next to the wall. Below that the immersed
+//! boundary smears the membrane over the whole element, the film has no resistance in the
+//! discrete flow, and a capsule pressed outward (a stiff capsule rebounding radially past a
+//! throat) drifts into the wall until a point leaves the fluid. The thesis never met this
+//! because its capsules lost 16–30% of their volume (§5.4); capflow conserves the volume.
+//!
+//! `capsule.wall_contact = c` (0, the default, is off) stands in for the missing film
+//! pressure with a repulsion acting only within the range δ(x) = c · H(x)/n_y (a fraction c of
+//! the radial element size at the point). At a normal gap d < δ the wall pushes the membrane
+//! with the pressure
+//!
+//! p(d) = p_c (δ/d − 1)²,   p_c = Gs / a,
+//!
+//! (Gs the surface shear modulus in N/m, a the capsule radius: the elastic pressure scale of
+//! the capsule) along the wall normal into the fluid. p vanishes with its slope at d = δ, so
+//! the point forces stay smooth, and grows like (δ/d)² as the film closes, so no finite
+//! pushing pressure closes it. Gaps below δ/50 are evaluated at δ/50 (a point on or across the
+//! wall is a solver failure elsewhere).
+//!
+//! The point force is p times the membrane area belonging to point k: ds_k (planar, per unit
+//! depth) or r_k ds_k (axisymmetric, per radian, as the meridional terms of eq. 4-15), with
+//! ds_k half the sum of the adjacent segment lengths. It is a force the membrane exerts on
+//! the fluid, added to the elastic point forces G_k (so the semi-implicit update treats it
+//! implicitly through the same stiffness).
+//!
+//! The volume correction leaves the membrane in the inner half of the range where it is (see
+//! [`WallContact::correction_weights`]).
+
+use super::curve::Membrane;
+use super::metrics::Measure;
+
+/// The repulsion pressure p(d) (Pa) at normal gap `d` for range `delta` and scale `p_c`.
+pub fn repulsion_pressure(d: f64, delta: f64, p_c: f64) -> f64 {
+    if d >= delta || delta <= 0.0 {
+        return 0.0;
+    }
+    let s = (delta / d.max(delta / 50.0)) - 1.0;
+    p_c * s * s
+}
+
+/// |dp/dd| (Pa/m) at gap `d`: the contact stiffness per unit membrane area.
+pub fn repulsion_slope(d: f64, delta: f64, p_c: f64) -> f64 {
+    if d >= delta || delta <= 0.0 {
+        return 0.0;
+    }
+    let dd = d.max(delta / 50.0);
+    2.0 * p_c * (delta / dd - 1.0) * delta / (dd * dd)
+}
+
+/// The wall y = H(x) of a channel or capillary half domain and the mesh rows under it.
+pub struct WallContact {
+    /// c of δ = c H(x)/n_y.
+    pub range_fraction: f64,
+    /// p_c = Gs / a (Pa).
+    pub pressure_scale: f64,
+    /// Elements across the half height, n_y.
+    pub ney: usize,
+    /// Length of the domain (m), for the slope's difference step.
+    pub length: f64,
+    /// H(x) (m).
+    pub wall: Box<dyn Fn(f64) -> f64 + Send + Sync>,
+}
+
+impl WallContact {
+    /// Wall height H(x), slope H'(x) (central difference over 1e-7 L).
+    fn wall_and_slope(&self, x: f64) -> (f64, f64) {
+        let e = 1e-7 * self.length;
+        ((self.wall)(x), ((self.wall)(x + e) - (self.wall)(x - e)) / (2.0 * e))
+    }
+
+    /// Normal gap d = (H(x) − y)/√(1 + H'²) of point `p`, the unit wall normal into the fluid
+    /// (H', −1)/√(1 + H'²), and the range δ(x). The normal gap is the distance to the wall's
+    /// tangent line at x, exact to O(d² H'') — well within δ for walls whose radius of
+    /// curvature is many element sizes.
+    pub fn gap(&self, p: [f64; 2]) -> (f64, [f64; 2], f64) {
+        let (h, s) = self.wall_and_slope(p[0]);
+        let norm = (1.0 + s * s).sqrt();
+        ((h - p[1]) / norm, [s / norm, -1.0 / norm], self.range_fraction * h / self.ney as f64)
+    }
+
+    /// The repulsion point forces of membrane `m` (zero where every gap exceeds δ).
+    pub fn forces(&self, m: &Membrane, measure: Measure) -> Vec<[f64; 2]> {
+        let n = m.n_points();
+        let lengths = m.lengths();
+        let mut f = vec![[0.0; 2]; n];
+        for (k, fk) in f.iter_mut().enumerate() {
+            let (d, normal, delta) = self.gap(m.points[k]);
+            let p = repulsion_pressure(d, delta, self.pressure_scale);
+            if p == 0.0 {
+                continue;
+            }
+            let area = 0.5 * self.adjacent_length(m, &lengths, k)
+                * match measure {
+                    Measure::Planar => 1.0,
+                    Measure::Axisymmetric => m.points[k][1],
+                };
+            *fk = [p * area * normal[0], p * area * normal[1]];
+        }
+        f
+    }
+
+    /// Largest contact stiffness per unit length of membrane (N/m² · m = N/m, comparable to
+    /// the stretching stiffness E h/(1 − ν²)): max over points within range of |dp/dd| ds_k².
+    pub fn stiffness_scale(&self, m: &Membrane) -> f64 {
+        let lengths = m.lengths();
+        (0..m.n_points())
+            .map(|k| {
+                let (d, _, delta) = self.gap(m.points[k]);
+                let ds = 0.5 * self.adjacent_length(m, &lengths, k);
+                repulsion_slope(d, delta, self.pressure_scale) * ds * ds
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Weights of the volume correction (see [`crate::membrane::metrics::conserve_volume_weighted`]):
+    /// 0 in the inner half of the range (d ≤ δ/2), 1 outside it (d ≥ δ), linear between. The
+    /// capsule leaks most where it is pressed against the wall, and a uniform outward shift
+    /// would push the pressed membrane on into the wall, by more than the repulsion can move it
+    /// back; the shift is taken up by the free membrane instead. A membrane that never comes
+    /// within δ of the wall is corrected exactly as without the repulsion.
+    pub fn correction_weights(&self, m: &Membrane) -> Vec<f64> {
+        m.points
+            .iter()
+            .map(|&p| {
+                let (d, _, delta) = self.gap(p);
+                if delta > 0.0 {
+                    (2.0 * d / delta - 1.0).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                }
+            })
+            .collect()
+    }
+
+    /// Sum of the lengths of the segments meeting at point k.
+    fn adjacent_length(&self, m: &Membrane, lengths: &[f64], k: usize) -> f64 {
+        let ns = lengths.len();
+        let closed = ns == m.n_points();
+        let before = if k > 0 { lengths[k - 1] } else if closed { lengths[ns - 1] } else { 0.0 };
+        let after = if k < ns { lengths[k] } else { 0.0 };
+        before + after
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::membrane::Topology;
+
+    fn flat_wall(h: f64) -> WallContact {
+        WallContact { range_fraction: 0.5, pressure_scale: 2.0, ney: 10, length: 1.0, wall: Box::new(move |_| h) }
+    }
+
+    #[test]
+    fn pressure_is_smooth_at_the_range_and_grows_as_the_film_closes() {
+        let (delta, pc) = (1e-5, 3.0);
+        assert_eq!(repulsion_pressure(delta, delta, pc), 0.0);
+        assert_eq!(repulsion_pressure(2.0 * delta, delta, pc), 0.0);
+        // just inside the range: p ≈ p_c (ε/δ)², slope → 0
+        let eps = 1e-9;
+        let p = repulsion_pressure(delta - eps, delta, pc);
+        assert!((p / (pc * (eps / delta).powi(2)) - 1.0).abs() < 1e-3);
+        assert!(repulsion_slope(delta - eps, delta, pc) < 1e-3 * pc / delta);
+        // at half the range p = p_c, at a quarter 9 p_c
+        assert!((repulsion_pressure(0.5 * delta, delta, pc) - pc).abs() < 1e-12);
+        assert!((repulsion_pressure(0.25 * delta, delta, pc) - 9.0 * pc).abs() < 1e-12);
+        // slope against a central difference
+        for s in [0.1, 0.3, 0.7] {
+            let d = s * delta;
+            let h = 1e-6 * delta;
+            let fd = (repulsion_pressure(d - h, delta, pc) - repulsion_pressure(d + h, delta, pc)) / (2.0 * h);
+            assert!((fd - repulsion_slope(d, delta, pc)).abs() < 1e-6 * fd, "s = {s}: {fd} vs {}", repulsion_slope(d, delta, pc));
+        }
+        // capped at δ/50: finite on and across the wall
+        assert_eq!(repulsion_pressure(0.0, delta, pc), repulsion_pressure(-1.0, delta, pc));
+        assert!((repulsion_pressure(0.0, delta, pc) - pc * 49.0 * 49.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn gap_and_normal_of_a_tilted_wall() {
+        let s = 0.3;
+        let c = WallContact {
+            range_fraction: 1.0,
+            pressure_scale: 1.0,
+            ney: 4,
+            length: 1.0,
+            wall: Box::new(move |x| 1.0 + s * x),
+        };
+        let p = [0.2, 0.9];
+        let (d, n, delta) = c.gap(p);
+        // distance from p to the line y = 1 + s x
+        let exact = (1.0 + s * p[0] - p[1]) / (1.0 + s * s).sqrt();
+        assert!((d - exact).abs() < 1e-9);
+        assert!((n[0] * n[0] + n[1] * n[1] - 1.0).abs() < 1e-12);
+        // normal is orthogonal to the wall tangent (1, s) and points down into the fluid
+        assert!((n[0] + s * n[1]).abs() < 1e-9 && n[1] < 0.0);
+        assert!((delta - (1.0 + s * p[0]) / 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn only_points_within_range_are_pushed_with_their_membrane_area() {
+        // open half membrane along y = 0.95 under a flat wall at 1: range 0.5 · 1/10 = 0.05
+        let pts = vec![[0.0, 0.0], [0.1, 0.96], [0.2, 0.98], [0.3, 0.5], [0.4, 0.0]];
+        let n = pts.len();
+        let m = Membrane { topology: Topology::OpenHalf, points: pts, ref_length: vec![1.0; n - 1], ref_radius: vec![1.0; n - 1] };
+        let c = flat_wall(1.0);
+        let lengths = m.lengths();
+        for measure in [Measure::Planar, Measure::Axisymmetric] {
+            let f = c.forces(&m, measure);
+            assert_eq!(f[0], [0.0, 0.0]);
+            assert_eq!(f[3], [0.0, 0.0]);
+            assert_eq!(f[4], [0.0, 0.0]);
+            for k in [1usize, 2] {
+                let d = 1.0 - m.points[k][1];
+                let w = if measure == Measure::Planar { 1.0 } else { m.points[k][1] };
+                let expect = -repulsion_pressure(d, 0.05, 2.0) * 0.5 * (lengths[k - 1] + lengths[k]) * w;
+                assert!(f[k][0].abs() < 1e-12);
+                assert!((f[k][1] - expect).abs() < 1e-12 * expect.abs(), "{k}: {} vs {expect}", f[k][1]);
+            }
+        }
+        assert!(c.stiffness_scale(&m) > 0.0);
+        // correction weights: 0 for d ≤ δ/2 (point 2, d = 0.02), linear to 1 at δ (point 1,
+        // d = 0.04: 2·0.04/0.05 − 1 = 0.6), 1 beyond
+        let w = c.correction_weights(&m);
+        assert_eq!(w[2], 0.0);
+        assert!((w[1] - 0.6).abs() < 1e-12);
+        assert_eq!((w[0], w[3], w[4]), (1.0, 1.0, 1.0));
+    }
+}
