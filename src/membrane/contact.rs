@@ -26,7 +26,7 @@
 //! the fluid, added to the elastic point forces G_k (so the semi-implicit update treats it
 //! implicitly through the same stiffness).
 //!
-//! The volume correction leaves the membrane in the inner half of the range where it is (see
+//! The volume correction leaves the membrane within the range where it is (see
 //! [`WallContact::correction_weights`]).
 
 use super::curve::Membrane;
@@ -116,18 +116,21 @@ impl WallContact {
     }
 
     /// Weights of the volume correction (see [`crate::membrane::metrics::conserve_volume_weighted`]):
-    /// 0 in the inner half of the range (d ≤ δ/2), 1 outside it (d ≥ δ), linear between. The
-    /// capsule leaks most where it is pressed against the wall, and a uniform outward shift
-    /// would push the pressed membrane on into the wall, by more than the repulsion can move it
-    /// back; the shift is taken up by the free membrane instead. A membrane that never comes
-    /// within δ of the wall is corrected exactly as without the repulsion.
+    /// 0 within the range (d ≤ δ), 1 beyond 2δ, linear between. The capsule leaks most where
+    /// it is pressed against the wall, and a uniform outward shift would push the pressed
+    /// membrane on into the wall, by more than the repulsion can move it back; the shift is
+    /// taken up by the free membrane instead, and fades out before the repulsion sets in, so
+    /// the two never act on the same point. (Fading over [δ/2, δ] instead lets the correction
+    /// drive the Skalak Ca_s = 0.02 capillary capsule into the wall: it seals, ΔP/ΔPc climbs
+    /// past 3.2 and the front tip crosses the axis at t = 0.87 s.) A membrane that never comes
+    /// within 2δ of the wall is corrected exactly as without the repulsion.
     pub fn correction_weights(&self, m: &Membrane) -> Vec<f64> {
         m.points
             .iter()
             .map(|&p| {
                 let (d, _, delta) = self.gap(p);
                 if delta > 0.0 {
-                    (2.0 * d / delta - 1.0).clamp(0.0, 1.0)
+                    (d / delta - 1.0).clamp(0.0, 1.0)
                 } else {
                     1.0
                 }
@@ -222,11 +225,12 @@ mod tests {
             }
         }
         assert!(c.stiffness_scale(&m) > 0.0);
-        // correction weights: 0 for d ≤ δ/2 (point 2, d = 0.02), linear to 1 at δ (point 1,
-        // d = 0.04: 2·0.04/0.05 − 1 = 0.6), 1 beyond
+        // correction weights: 0 within δ = 0.05 (points 1 and 2), linear to 1 at 2δ, 1 beyond
         let w = c.correction_weights(&m);
-        assert_eq!(w[2], 0.0);
-        assert!((w[1] - 0.6).abs() < 1e-12);
+        assert_eq!((w[1], w[2]), (0.0, 0.0));
         assert_eq!((w[0], w[3], w[4]), (1.0, 1.0, 1.0));
+        let mut near = m.clone();
+        near.points[2][1] = 1.0 - 0.075;
+        assert!((c.correction_weights(&near)[2] - 0.5).abs() < 1e-12);
     }
 }
