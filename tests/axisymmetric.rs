@@ -119,4 +119,9 @@ fn wall_contact_keeps_the_film_open() {
     eprintln!("h_min with the repulsion: {h:.3e} m");
     assert!(h > 10.75e-6 / 50.0, "film {h} m");
     assert!(num(&on, "volume_change_max").abs() < 1e-3);
+    // the pressure peak is the throat passage (t ≈ 0.52 s, ΔP/ΔPc ≈ 2.12), not a capsule
+    // sealed against the wall behind it (without the repulsion ΔP/ΔPc climbs to 2.79 by 0.79 s)
+    let peak = num(&on, "dp_max") / num(&on, "dp_c");
+    eprintln!("peak ΔP/ΔPc {peak:.4} at t = {:.4} s", num(&on, "t_dp_max"));
+    assert!(num(&on, "t_dp_max") < 0.6 && peak < 2.5, "peak {peak} at {}", num(&on, "t_dp_max"));
 }
