@@ -227,5 +227,11 @@ fn wall_contact_out_of_range_or_in_the_shear_box() {
     expect_exit(1, &["check", &case("constricted_capillary_coarse.toml"), "--set", "capsule.wall_contact=1.5"], 2, "capsule.wall_contact = 1.5");
     expect_exit(1, &["check", &case("constricted_capillary_coarse.toml"), "--set", "capsule.wall_contact=-0.1"], 2, "allowed 0 (off) ..= 1");
     expect_exit(1, &["check", &case("shear_flow_coarse.toml"), "--set", "capsule.wall_contact=0.5"], 2, "not shear_box");
-    expect_exit(1, &["check", &case("straight_capillary_coarse.toml"), "--set", "capsule.tension_field=1"], 2, "tension_field");
+    expect_exit(1, &["check", &case("straight_capillary_coarse.toml"), "--set", "capsule.tension_field=1"], 2, "capsule.tension_field = 1: invalid type");
+}
+
+#[test]
+fn wrong_type_names_key_and_value() {
+    expect_exit(1, &["check", &case(CHANNEL), "--set", "mesh.nex=\"many\""], 2, "mesh.nex = \"many\": invalid type");
+    expect_exit(1, &["check", &case(CHANNEL), "--set", "time.dt=true"], 2, "time.dt = true");
 }

@@ -161,10 +161,35 @@ pub fn from_str(text: &str, origin: &str, sets: &[String]) -> Result<Case> {
     for s in sets {
         apply_set(&mut value, s)?;
     }
-    let file: CaseFile = value
-        .try_into()
-        .map_err(|e: toml::de::Error| Error::Input(format!("case file {origin}: {}", e.message())))?;
-    validate(file)
+    validate(typed(&value, origin)?)
+}
+
+/// The case tree as the typed schema. A type error names the key and the value it got:
+/// the tree is written back as TOML text and parsed from there, so the error carries a span,
+/// and the span's line (`key = value`) under its `[section]` header is quoted.
+fn typed(value: &toml::Value, origin: &str) -> Result<CaseFile> {
+    let text = toml::to_string(value).map_err(|e| Error::Input(format!("case file {origin}: {e}")))?;
+    toml::from_str::<CaseFile>(&text).map_err(|e| {
+        let at = e.span().map(|span| {
+            let start = span.start.min(text.len());
+            let before = &text[..start];
+            let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+            let line_end = text[start..].find('\n').map_or(text.len(), |i| start + i);
+            let line = text[line_start..line_end].trim();
+            let section = before[..line_start]
+                .lines()
+                .rev()
+                .map(str::trim)
+                .find(|l| l.starts_with('['))
+                .map(|l| l.trim_matches(|c| c == '[' || c == ']').to_string());
+            match section {
+                Some(sec) if !line.starts_with('[') => format!("{sec}.{line}: "),
+                _ if !line.is_empty() => format!("{line}: "),
+                _ => String::new(),
+            }
+        });
+        Error::Input(format!("case file {origin}: {}{}", at.unwrap_or_default(), e.message()))
+    })
 }
 
 /// Apply one `KEY=VALUE` override to the TOML tree. `capsule=none` (or any `SECTION=none`)
