@@ -112,16 +112,16 @@ impl CapsuleStage {
     pub fn t1_t2(&self) -> Vec<(f64, f64)> {
         let l1 = self.membrane.stretch();
         match self.measure {
-            Measure::Planar => l1.iter().map(|&l| (self.planar_law(l), 0.0)).collect(),
+            Measure::Planar => l1.iter().map(|&l| (self.planar_law_tension(l), 0.0)).collect(),
             Measure::Axisymmetric => {
                 let l2 = self.membrane.hoop_stretch();
-                l1.iter().zip(&l2).map(|(&a, &b)| self.law(a, b)).collect()
+                l1.iter().zip(&l2).map(|(&a, &b)| self.law_tensions(a, b)).collect()
             }
         }
     }
 
     /// The axisymmetric law, relaxed by the tension field when that is on.
-    fn law(&self, lambda1: f64, lambda2: f64) -> (f64, f64) {
+    fn law_tensions(&self, lambda1: f64, lambda2: f64) -> (f64, f64) {
         if self.tension_field {
             relaxed_tensions(&self.law, lambda1, lambda2)
         } else {
@@ -130,7 +130,7 @@ impl CapsuleStage {
     }
 
     /// The planar law, relaxed by the tension field when that is on.
-    fn planar_law(&self, lambda1: f64) -> f64 {
+    fn planar_law_tension(&self, lambda1: f64) -> f64 {
         if self.tension_field {
             relaxed_planar_tension(&self.law, lambda1)
         } else {
@@ -172,7 +172,7 @@ impl CapsuleStage {
         let l1 = m.stretch();
         match self.measure {
             Measure::Planar => {
-                let tension: Vec<f64> = l1.iter().map(|&l| self.planar_law(l) * h).collect();
+                let tension: Vec<f64> = l1.iter().map(|&l| self.planar_law_tension(l) * h).collect();
                 point_forces(&tension, &m.tangents(), m.points.len(), m.topology == Topology::Closed)
             }
             Measure::Axisymmetric => {
@@ -182,7 +182,7 @@ impl CapsuleStage {
                 let mut mer = Vec::with_capacity(ns);
                 let mut hoop = Vec::with_capacity(ns);
                 for e in 0..ns {
-                    let (t1, t2) = self.law(l1[e], l2[e]);
+                    let (t1, t2) = self.law_tensions(l1[e], l2[e]);
                     mer.push(t1 * m.midpoint(e)[1] * h);
                     hoop.push(t2 * h * lengths[e]);
                 }
