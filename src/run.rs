@@ -218,13 +218,12 @@ pub fn build_capsule(case: &Case) -> Option<CapsuleStage> {
     stage.membrane_iterations = case.membrane_iterations;
     stage.tension_field = c.tension_field;
     if c.wall_contact > 0.0 && c.shear_modulus > 0.0 {
-        let wall_case = case.clone();
         stage.contact = Some(WallContact {
             range_fraction: c.wall_contact,
             pressure_scale: c.shear_modulus / c.radius,
             ney: case.ney,
             length: case.length,
-            wall: Box::new(move |x| wall_case.wall(x)),
+            wall: Box::new(case.wall_profile()),
         });
     }
     Some(stage)

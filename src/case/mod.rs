@@ -141,9 +141,12 @@ impl Case {
     }
     /// Wall half height H(x) (eq. 3-1); the shear box returns half its side.
     pub fn wall(&self, x: f64) -> f64 {
-        let hs = self.half_height;
-        let h0 = self.throat_half_height();
-        0.5 * (hs + h0) + 0.5 * (hs - h0) * (2.0 * std::f64::consts::PI * x / self.length).cos()
+        self.wall_profile()(x)
+    }
+    /// H(x) as a closure owning only the three numbers it needs (for the wall repulsion).
+    pub fn wall_profile(&self) -> impl Fn(f64) -> f64 + Send + Sync + 'static {
+        let (hs, h0, length) = (self.half_height, self.throat_half_height(), self.length);
+        move |x| 0.5 * (hs + h0) + 0.5 * (hs - h0) * (2.0 * std::f64::consts::PI * x / length).cos()
     }
 }
 
