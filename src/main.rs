@@ -252,6 +252,14 @@ fn describe(c: &Case) -> String {
         if k.tension_field {
             s += "  membrane      tension field: compressive tensions relaxed (wrinkling)\n";
         }
+        if k.bending > 0.0 {
+            s += &format!(
+                "  bending       k_b = {} Gs a² = {:.4e} N m, spontaneous curvature 1/a0 = {:.4e} 1/m\n",
+                k.bending,
+                k.bending * k.shear_modulus * k.radius * k.radius,
+                (1.0 + k.preinflation) / k.radius
+            );
+        }
         if k.wall_contact > 0.0 {
             s += &format!(
                 "  wall contact  repulsion within {} of the radial element size, p = Gs/a (δ/d − 1)² = {:.4e} Pa (δ/d − 1)²\n",

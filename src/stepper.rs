@@ -8,6 +8,7 @@
 use crate::error::{Error, Result};
 use crate::flow::FlowSolver;
 use crate::ib::{coupling, point_forces, point_forces_axisymmetric, Locator};
+use crate::membrane::bending::{self, bending_forces, Bending};
 use crate::membrane::contact::WallContact;
 use crate::membrane::laws::{planar_tension, relaxed_planar_tension, relaxed_tensions, tensions, LawParams};
 use crate::membrane::metrics::{conserve_volume, conserve_volume_weighted, metrics, Measure, Metrics};
@@ -82,6 +83,8 @@ pub struct CapsuleStage {
     pub contact: Option<WallContact>,
     /// Tension-field relaxation of compressive tensions (`capsule.tension_field`).
     pub tension_field: bool,
+    /// Bending stiffness (`capsule.bending`; None: none, as in the thesis).
+    pub bending: Option<Bending>,
 }
 
 impl CapsuleStage {
@@ -99,6 +102,7 @@ impl CapsuleStage {
             membrane_iterations: 1,
             contact: None,
             tension_field: false,
+            bending: None,
         }
     }
 
@@ -153,15 +157,22 @@ impl CapsuleStage {
         self.forces_of(&self.membrane)
     }
 
-    /// The point forces of membrane `m` (this capsule's law and measure), with the wall
-    /// repulsion of [`crate::membrane::contact`] when it is on.
+    /// The point forces of membrane `m` (this capsule's law and measure), with the bending
+    /// forces of [`crate::membrane::bending`] and the wall repulsion of
+    /// [`crate::membrane::contact`] when they are on.
     fn forces_of(&self, m: &Membrane) -> Vec<[f64; 2]> {
         let mut g = self.elastic_forces_of(m);
-        if let Some(c) = &self.contact {
-            for (gk, ck) in g.iter_mut().zip(c.forces(m, self.measure)) {
+        let mut add = |extra: Vec<[f64; 2]>| {
+            for (gk, ck) in g.iter_mut().zip(extra) {
                 gk[0] += ck[0];
                 gk[1] += ck[1];
             }
+        };
+        if let Some(b) = &self.bending {
+            add(bending_forces(m, self.measure, b));
+        }
+        if let Some(c) = &self.contact {
+            add(c.forces(m, self.measure));
         }
         g
     }
@@ -225,8 +236,9 @@ impl CapsuleStage {
                 Some(r0) if norm <= 1e-8 * r0 => break,
                 _ => {}
             }
-            let k = stiffness(&self.membrane, |m| self.forces_of(m));
-            let nnz = vec![6i32; 2 * n];
+            let reach = if self.bending.is_some() { 2 } else { 1 };
+            let k = stiffness(&self.membrane, reach, |m| self.forces_of(m));
+            let nnz = vec![2 * (2 * reach as i32 + 1); 2 * n];
             let mut a = Matrix::new_aij(&self_comm, 2 * n, &nnz, &vec![0; 2 * n])?;
             for b in &k {
                 for r in 0..2 {
@@ -332,7 +344,8 @@ impl CapsuleStage {
         let k = self.law.young_modulus() * h / (1.0 - self.law.poisson * self.law.poisson);
         let tmax = self.t1_t2().iter().fold(0.0f64, |a, t| a.max(t.0.abs()).max(t.1.abs()));
         let contact = self.contact.as_ref().map_or(0.0, |c| c.stiffness_scale(&self.membrane));
-        let stiff = k + tmax * h + contact;
+        let bending = self.bending.as_ref().map_or(0.0, |b| bending::stiffness_scale(&self.membrane, b));
+        let stiff = k + tmax * h + contact + bending;
         if !(stiff > 0.0) {
             return f64::MAX;
         }

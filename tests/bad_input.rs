@@ -235,3 +235,10 @@ fn wrong_type_names_key_and_value() {
     expect_exit(1, &["check", &case(CHANNEL), "--set", "mesh.nex=\"many\""], 2, "mesh.nex = \"many\": invalid type");
     expect_exit(1, &["check", &case(CHANNEL), "--set", "time.dt=true"], 2, "time.dt = true");
 }
+
+#[test]
+fn bending_out_of_range() {
+    expect_exit(1, &["check", &case("straight_capillary_coarse.toml"), "--set", "capsule.bending=2"], 2, "capsule.bending = 2: the bending modulus");
+    expect_exit(1, &["check", &case("straight_capillary_coarse.toml"), "--set", "capsule.bending=-1e-4"], 2, "allowed 0 (none) ..= 1");
+    expect_exit(1, &["check", &case("straight_capillary_coarse.toml"), "--set", "capsule.bending=\"stiff\""], 2, "capsule.bending = \"stiff\": invalid type");
+}

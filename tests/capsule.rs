@@ -164,3 +164,22 @@ fn newton_iterated_membrane_update_carries_a_very_stiff_capsule() {
     assert!(num(&s, "dt_stability_estimate") < 2e-5);
     assert!(num(&s, "volume_change_max").abs() < 1e-9);
 }
+
+/// The bending stiffness (`capsule.bending`) adds the bending pressure of the prestressed
+/// circle / sphere to the Laplace jump: k_b (κ0² − 1/a²)/(2a) planar, 2 k_b κ0 (κ0 a − 1)/a²
+/// axisymmetric (κ0 = 1/a0); at E_b = 0.5 that is 12% / 8% of the jump, the tolerance 2%.
+#[test]
+fn bending_pressure_adds_to_the_laplace_jump() {
+    for geometry in ["planar", "axisymmetric"] {
+        let (_, s) = run_case(
+            &format!("verify/static_capsule_{geometry}.toml"),
+            1,
+            &format!("static_bending_{geometry}"),
+            &["--set", "capsule.bending=0.5", "--set", "time.membrane_update=\"semi-implicit\""],
+        );
+        let (pj, lj, bj) = (num(&s, "pressure_jump"), num(&s, "laplace_jump"), num(&s, "bending_jump"));
+        eprintln!("{geometry} sphere with bending: jump {pj:.6e}, Laplace {lj:.6e} + bending {bj:.6e}");
+        assert!(bj > 0.05 * lj, "the bending part must be visible: {bj} against {lj}");
+        assert!(rel(pj, lj + bj) < 0.02, "pressure jump {pj} vs {lj} + {bj}");
+    }
+}

@@ -61,6 +61,8 @@ pub struct CapsuleParams {
     pub wall_contact: f64,
     /// Tension-field relaxation (see `membrane::laws::relaxed_tensions`).
     pub tension_field: bool,
+    /// Bending modulus E_b = k_b/(Gs a²) (0: none; see `membrane::bending`).
+    pub bending: f64,
 }
 
 /// A validated case with every derived dimensional parameter.
@@ -518,6 +520,15 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
             ))
         }
     };
+    let bending = match c.bending {
+        None => 0.0,
+        Some(v) if (0.0..=1.0).contains(&v) => v,
+        Some(v) => {
+            return input(format!(
+                "capsule.bending = {v}: the bending modulus k_b/(Gs a²); allowed 0 (none) ..= 1"
+            ))
+        }
+    };
     let center = if shear {
         [
             c.center_x.unwrap_or(case.length / 2.0),
@@ -576,6 +587,7 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
         volume_correction: c.volume_correction.unwrap_or(true),
         wall_contact,
         tension_field: c.tension_field.unwrap_or(false),
+        bending,
     })
 }
 

@@ -101,6 +101,9 @@ pub struct CapsuleSection {
     /// Tension-field relaxation of compressive membrane tensions (default false).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tension_field: Option<bool>,
+    /// Bending modulus E_b = k_b/(Gs a²) of the membrane (default 0: none, as in the thesis).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bending: Option<f64>,
     /// Range of the wall repulsion as a fraction of the radial element size (0 = off).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wall_contact: Option<f64>,

@@ -11,6 +11,8 @@
 //!   reference length and radius so no spurious stress appears).
 //! - [`stiffness`]: the tangent stiffness ∂G/∂X of the point forces and the grid-scale
 //!   mobility, for the semi-implicit membrane update.
+//! - [`bending`]: the optional bending stiffness (linear law with the unstressed capsule's
+//!   spontaneous curvature, `capsule.bending`), exact gradient of its discrete energy.
 //! - [`contact`]: the short-range wall repulsion standing in for lubrication films thinner
 //!   than the mesh (`capsule.wall_contact`).
 //! - [`metrics`]: enclosed area/volume, centroid, extents, D_xy and θ, the area/volume
@@ -18,6 +20,7 @@
 //!
 //! Everything here is plain Rust on `f64` and is replicated on every rank.
 
+pub mod bending;
 pub mod contact;
 pub mod curve;
 pub mod laws;

@@ -34,65 +34,65 @@ pub struct StiffnessBlock {
     pub block: [[f64; 2]; 2],
 }
 
-/// Points whose forces depend on point p: p−1, p, p+1 (cyclic for a closed curve).
-fn neighbours(n: usize, p: usize, closed: bool) -> Vec<usize> {
-    let mut v = Vec::with_capacity(3);
-    if p > 0 {
-        v.push(p - 1);
-    } else if closed && n > 2 {
-        v.push(n - 1);
-    }
-    v.push(p);
-    if p + 1 < n {
-        v.push(p + 1);
-    } else if closed && n > 2 {
-        v.push(0);
+/// Points whose forces depend on point p: p − reach ..= p + reach (cyclic for a closed curve,
+/// each point once).
+fn neighbours(n: usize, p: usize, closed: bool, reach: usize) -> Vec<usize> {
+    let mut v = Vec::with_capacity(2 * reach + 1);
+    for d in -(reach as i64)..=reach as i64 {
+        let q = p as i64 + d;
+        let q = if closed { q.rem_euclid(n as i64) } else { q };
+        if q >= 0 && (q as usize) < n && !v.contains(&(q as usize)) {
+            v.push(q as usize);
+        }
     }
     v
 }
 
-/// Distance-2 colouring of the points (no two points within two segments of each other share
-/// a colour), so that perturbing all points of one colour at once changes every force G_j
-/// through one point only.
-fn colours(n: usize, closed: bool) -> Vec<usize> {
+/// Distance-2·reach colouring of the points (no two points within 2·reach segments of each
+/// other share a colour), so that perturbing all points of one colour at once changes every
+/// force G_j through one point only.
+fn colours(n: usize, closed: bool, reach: usize) -> Vec<usize> {
+    let span = 2 * reach as i64;
+    let palette = 2 * span as usize + 1;
     let mut c = vec![usize::MAX; n];
     for p in 0..n {
-        let mut used = [false; 5];
-        for d in [-2i64, -1, 1, 2] {
+        let mut used = vec![false; palette];
+        for d in (-span..=span).filter(|&d| d != 0) {
             let q = p as i64 + d;
             let q = if closed { q.rem_euclid(n as i64) } else { q };
             if q >= 0 && (q as usize) < n && q as usize != p && c[q as usize] != usize::MAX {
                 used[c[q as usize]] = true;
             }
         }
-        c[p] = (0..5).find(|&k| !used[k]).unwrap_or(0);
+        c[p] = (0..palette).find(|&k| !used[k]).unwrap_or(0);
     }
     c
 }
 
-/// K = ∂G/∂X of the point forces `force(m)` by central differences over a distance-2
-/// colouring (six or so force evaluations per component, whatever the number of points).
-/// G_j depends on X_{j−1}, X_j, X_{j+1} only (the two segments at point j), so K is block
-/// tridiagonal (cyclic for a closed curve); the blocks are returned row by row.
-/// The step is 1e-6 × the mean segment length.
-pub fn stiffness(m: &Membrane, force: impl Fn(&Membrane) -> Vec<[f64; 2]>) -> Vec<StiffnessBlock> {
+/// K = ∂G/∂X of the point forces `force(m)` by central differences over a distance-2·reach
+/// colouring (six or so force evaluations per component for reach 1, whatever the number of
+/// points). G_j depends on X_{j−reach} ..= X_{j+reach} only — reach 1 for the elastic forces
+/// (the two segments at point j) and the wall repulsion, 2 with bending (the curvatures at
+/// j − 1, j, j + 1) — so K is block-banded (cyclic for a closed curve); the blocks are
+/// returned row by row. The step is 1e-6 × the mean segment length.
+pub fn stiffness(m: &Membrane, reach: usize, force: impl Fn(&Membrane) -> Vec<[f64; 2]>) -> Vec<StiffnessBlock> {
     let n = m.n_points();
     let closed = m.topology == Topology::Closed;
     let lengths = m.lengths();
     let mean = lengths.iter().sum::<f64>() / lengths.len().max(1) as f64;
     let eps = 1e-6 * mean;
-    let colour = colours(n, closed);
+    let colour = colours(n, closed, reach);
     let n_colours = colour.iter().max().map_or(0, |c| c + 1);
-    let mut k: Vec<StiffnessBlock> = Vec::with_capacity(3 * n);
+    let mut k: Vec<StiffnessBlock> = Vec::with_capacity((2 * reach + 1) * n);
     for p in 0..n {
-        for q in neighbours(n, p, closed) {
+        for q in neighbours(n, p, closed, reach) {
             k.push(StiffnessBlock { row: q, col: p, block: [[0.0; 2]; 2] });
         }
     }
     // index of block (row, col) in `k`, by column: blocks of column p start at start[p]
     let mut start = vec![0usize; n + 1];
     for p in 0..n {
-        start[p + 1] = start[p] + neighbours(n, p, closed).len();
+        start[p + 1] = start[p] + neighbours(n, p, closed, reach).len();
     }
     let mut shifted = m.clone();
     for colour_k in 0..n_colours {
@@ -156,9 +156,32 @@ mod tests {
     use crate::ib::{point_forces, point_forces_axisymmetric};
     use crate::membrane::laws::{tensions, LawParams};
     use crate::case::Law;
+    use crate::membrane::bending::{bending_forces, Bending};
 
     fn law() -> LawParams {
         LawParams { law: Law::Skalak, shear_modulus: 2e-5, poisson: 0.5, thickness: 1e-5 }
+    }
+
+    fn bending() -> Bending {
+        Bending { modulus: 5e-13, curvature0: 1.0 / 1e-4 }
+    }
+
+    fn forces_axi_bending(m: &Membrane) -> Vec<[f64; 2]> {
+        let mut g = forces_axi(m);
+        for (a, b) in g.iter_mut().zip(bending_forces(m, Measure::Axisymmetric, &bending())) {
+            a[0] += b[0];
+            a[1] += b[1];
+        }
+        g
+    }
+
+    fn forces_planar_bending(m: &Membrane) -> Vec<[f64; 2]> {
+        let mut g = forces_planar(m);
+        for (a, b) in g.iter_mut().zip(bending_forces(m, Measure::Planar, &bending())) {
+            a[0] += b[0];
+            a[1] += b[1];
+        }
+        g
     }
 
     fn forces_axi(m: &Membrane) -> Vec<[f64; 2]> {
@@ -192,13 +215,15 @@ mod tests {
     /// must not mix contributions of different points.
     #[test]
     fn stiffness_matches_directional_derivative() {
-        for (topo, n, f) in [
-            (Topology::OpenHalf, 40, forces_axi as fn(&Membrane) -> Vec<[f64; 2]>),
-            (Topology::Closed, 41, forces_planar as fn(&Membrane) -> Vec<[f64; 2]>),
-            (Topology::Closed, 30, forces_planar as fn(&Membrane) -> Vec<[f64; 2]>),
+        for (topo, n, reach, f) in [
+            (Topology::OpenHalf, 40, 1, forces_axi as fn(&Membrane) -> Vec<[f64; 2]>),
+            (Topology::Closed, 41, 1, forces_planar as fn(&Membrane) -> Vec<[f64; 2]>),
+            (Topology::Closed, 30, 1, forces_planar as fn(&Membrane) -> Vec<[f64; 2]>),
+            (Topology::OpenHalf, 40, 2, forces_axi_bending as fn(&Membrane) -> Vec<[f64; 2]>),
+            (Topology::Closed, 31, 2, forces_planar_bending as fn(&Membrane) -> Vec<[f64; 2]>),
         ] {
             let m = deformed(topo, n);
-            let k = stiffness(&m, f);
+            let k = stiffness(&m, reach, f);
             let v: Vec<[f64; 2]> = (0..n).map(|p| [((p * 13 % 7) as f64 - 3.0) / 3.0, ((p * 5 % 11) as f64 - 5.0) / 5.0]).collect();
             let mut kv = vec![[0.0; 2]; n];
             for b in &k {
@@ -245,7 +270,7 @@ mod tests {
             let t: Vec<f64> = m.stretch().iter().map(|&l| spring * (l - 1.0)).collect();
             point_forces(&t, &m.tangents(), m.n_points(), false)
         };
-        let k = stiffness(&m, force);
+        let k = stiffness(&m, 1, force);
         let kt = spring / lref;
         for b in k.iter().filter(|b| b.row > 0 && b.row < n - 1) {
             let expect = if b.row == b.col { 2.0 * kt } else { -kt };
@@ -259,19 +284,21 @@ mod tests {
     }
 
     #[test]
-    fn colouring_is_distance_two() {
-        for (n, closed) in [(10, false), (10, true), (11, true), (12, true), (4, true)] {
-            let c = colours(n, closed);
-            for p in 0..n {
-                for q in 0..n {
-                    let d = p.abs_diff(q);
-                    let d = if closed { d.min(n - d) } else { d };
-                    if p != q && d <= 2 {
-                        assert_ne!(c[p], c[q], "n={n} closed={closed}: {p} and {q}");
+    fn colouring_is_distance_two_reach() {
+        for reach in [1, 2] {
+            for (n, closed) in [(10, false), (10, true), (11, true), (12, true), (4, true), (23, true)] {
+                let c = colours(n, closed, reach);
+                for p in 0..n {
+                    for q in 0..n {
+                        let d = p.abs_diff(q);
+                        let d = if closed { d.min(n - d) } else { d };
+                        if p != q && d <= 2 * reach {
+                            assert_ne!(c[p], c[q], "reach {reach} n={n} closed={closed}: {p} and {q}");
+                        }
                     }
                 }
+                assert!(c.iter().max().unwrap() + 1 <= 4 * reach + 1);
             }
-            assert!(c.iter().max().unwrap() + 1 <= 5);
         }
     }
 
