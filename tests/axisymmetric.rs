@@ -125,3 +125,26 @@ fn wall_contact_keeps_the_film_open() {
     eprintln!("peak ΔP/ΔPc {peak:.4} at t = {:.4} s", num(&on, "t_dp_max"));
     assert!(num(&on, "t_dp_max") < 0.6 && peak < 2.5, "peak {peak} at {}", num(&on, "t_dp_max"));
 }
+
+/// The bending stiffness in flow (coarse straight capillary, Neo-Hookean Ca_s = 0.1, the
+/// thin-shell modulus E_b = (h/a)²/(6(1 − ν)) = 1.6e-4 of the case's membrane): k_b = E_b Gs a²
+/// with Gs = μ V̄ / Ca_s, and 2 ranks equal serial (the banded membrane system of the
+/// semi-implicit update is solved on every rank).
+#[test]
+fn bending_in_the_straight_capillary_serial_and_parallel() {
+    let args = ["--set", "capsule.ca_s=0.1", "--set", "capsule.bending=1.6e-4", "--set", "time.membrane_update=\"semi-implicit\"", "--set", "time.t_end=0.6"];
+    let (d1, s) = run_case("straight_capillary_coarse.toml", 1, "ax_bending_np1", &args);
+    let (d2, _) = run_case("straight_capillary_coarse.toml", 2, "ax_bending_np2", &args);
+    let (gs, a) = (1e-3 * 1e-3 / 0.1, 0.9 * 0.5e-3);
+    assert!(rel(num(&s, "bending_modulus"), 1.6e-4 * gs * a * a) < 1e-12);
+    let (h, ra) = series(&d1);
+    let (_, rb) = series(&d2);
+    assert_eq!(ra.len(), rb.len());
+    for name in ["dp", "x_cg", "area_or_volume", "l_x", "l_r", "x_rear"] {
+        let c = h.iter().position(|x| x == name).unwrap();
+        let scale = ra.iter().map(|r| r[c].abs()).fold(0.0, f64::max);
+        for (k, (x, y)) in ra.iter().zip(&rb).enumerate() {
+            assert!((x[c] - y[c]).abs() <= 1e-6 * scale, "{name} step {k}: {} vs {}", x[c], y[c]);
+        }
+    }
+}
