@@ -167,39 +167,6 @@ impl Membrane {
             .collect()
     }
 
-    /// Unsigned turning angle (rad) of the polyline at point k: the angle between the segment
-    /// arriving at k and the one leaving it, 0 on a straight line. The end points of an
-    /// OpenHalf membrane (on the axis) turn between their segment and its mirror image in
-    /// y = 0, so a meridian meeting the axis at a right angle turns by 0 there.
-    pub fn turning_angle(&self, k: usize) -> f64 {
-        let n = self.points.len();
-        if n < 2 {
-            return 0.0;
-        }
-        let p = self.points[k];
-        let (before, after) = match self.topology {
-            Topology::Closed => (self.points[(k + n - 1) % n], self.points[(k + 1) % n]),
-            Topology::OpenHalf if k == 0 => {
-                let q = self.points[1];
-                ([q[0], 2.0 * p[1] - q[1]], q)
-            }
-            Topology::OpenHalf if k + 1 == n => {
-                let q = self.points[n - 2];
-                (q, [q[0], 2.0 * p[1] - q[1]])
-            }
-            Topology::OpenHalf => (self.points[k - 1], self.points[k + 1]),
-        };
-        let a = [p[0] - before[0], p[1] - before[1]];
-        let b = [after[0] - p[0], after[1] - p[1]];
-        let cross = a[0] * b[1] - a[1] * b[0];
-        let dot = a[0] * b[0] + a[1] * b[1];
-        if cross == 0.0 && dot == 0.0 {
-            0.0
-        } else {
-            cross.atan2(dot).abs()
-        }
-    }
-
     /// Unit tangent t1 of segment e, from point e to e+1 (zero for a zero-length segment).
     pub fn tangent(&self, e: usize) -> [f64; 2] {
         let (a, b) = self.segment(e);
