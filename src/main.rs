@@ -256,8 +256,8 @@ fn describe(c: &Case) -> String {
             s += &format!(
                 "  bending       k_b = {} Gs a² = {:.4e} N m, spontaneous curvature 1/a0 = {:.4e} 1/m\n",
                 k.bending,
-                k.bending * k.shear_modulus * k.radius * k.radius,
-                (1.0 + k.preinflation) / k.radius
+                k.bending_modulus(),
+                k.unstressed_curvature()
             );
         }
         if k.wall_contact > 0.0 {

@@ -12,7 +12,7 @@ use crate::output::{write_json_atomic, FieldMesh, FieldWriter, SeriesWriter};
 use crate::petsc::Petsc;
 use crate::stepper::{self, CapsuleStage, PhaseTimes};
 use crate::membrane::laws::{prestress_axisymmetric, prestress_planar, LawParams};
-use crate::membrane::bending::Bending;
+use crate::membrane::bending::{sphere_pressure, Bending};
 use crate::membrane::contact::WallContact;
 use crate::membrane::metrics::{min_wall_gap, Measure};
 use crate::membrane::{Membrane, Topology};
@@ -219,10 +219,7 @@ pub fn build_capsule(case: &Case) -> Option<CapsuleStage> {
     stage.membrane_iterations = case.membrane_iterations;
     stage.tension_field = c.tension_field;
     if c.bending > 0.0 && c.shear_modulus > 0.0 {
-        stage.bending = Some(Bending {
-            modulus: c.bending * c.shear_modulus * c.radius * c.radius,
-            curvature0: (1.0 + c.preinflation) / c.radius,
-        });
+        stage.bending = Some(Bending { modulus: c.bending_modulus(), curvature0: c.unstressed_curvature() });
     }
     if c.wall_contact > 0.0 && c.shear_modulus > 0.0 {
         stage.contact = Some(WallContact {
@@ -613,16 +610,8 @@ fn capsule_summary(case: &Case, c: &CapsuleStage, summary: &mut Map<String, Valu
     summary.insert("membrane_points_initial".into(), json!(c.membrane.points.len()));
     summary.insert("tension_field".into(), json!(c.tension_field));
     if let Some(b) = &c.bending {
-        // the bending pressure of the prestressed circle / sphere of radius a (membrane::bending):
-        // planar k_b (κ0² − 1/a²)/(2a), axisymmetric 2 k_b κ0 (κ0 a − 1)/a²
-        let k0 = b.curvature0;
-        let jump = if case.geometry == Geometry::Planar {
-            b.modulus * (k0 * k0 - 1.0 / (a * a)) / (2.0 * a)
-        } else {
-            2.0 * b.modulus * k0 * (k0 * a - 1.0) / (a * a)
-        };
         summary.insert("bending_modulus".into(), json!(b.modulus));
-        summary.insert("bending_jump".into(), json!(jump));
+        summary.insert("bending_jump".into(), json!(sphere_pressure(b, a, c.measure)));
     }
     summary.insert("wall_contact".into(), json!(c.contact.as_ref().map_or(0.0, |w| w.range_fraction)));
 }

@@ -337,7 +337,8 @@ impl CapsuleStage {
     /// explicitly, so a step must stay below the relaxation time of its shortest segment,
     /// Δt ≲ 4 μ Δs_min / (K + T_max h), K = E h/(1 − ν²) the stretching stiffness and T_max h
     /// the largest tension (which stiffens the transverse modes as the capsule is pulled
-    /// through a throat), plus the wall repulsion's stiffness where it acts. The factor 4 is
+    /// through a throat), plus the wall repulsion's stiffness where it acts and the bending
+    /// stiffness 4 k_b/Δs_min² (`membrane::bending::stiffness_scale`). The factor 4 is
     /// calibrated on the coarse channel and capillary runs.
     pub fn stability_limit(&self, viscosity: f64) -> f64 {
         let h = self.law.thickness;

@@ -65,6 +65,18 @@ pub struct CapsuleParams {
     pub bending: f64,
 }
 
+impl CapsuleParams {
+    /// k_b = E_b Gs a² (N m), the bending modulus of `capsule.bending`.
+    pub fn bending_modulus(&self) -> f64 {
+        self.bending * self.shear_modulus * self.radius * self.radius
+    }
+
+    /// 1/a0 = (1 + α)/a (1/m), the curvature of the unstressed capsule.
+    pub fn unstressed_curvature(&self) -> f64 {
+        (1.0 + self.preinflation) / self.radius
+    }
+}
+
 /// A validated case with every derived dimensional parameter.
 #[derive(Debug, Clone)]
 pub struct Case {

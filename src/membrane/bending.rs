@@ -230,6 +230,17 @@ pub fn bending_forces(m: &Membrane, measure: Measure, b: &Bending) -> Vec<[f64; 
     g
 }
 
+/// The bending pressure dW_b/d(enclosed area or volume) of a circle (planar) or sphere
+/// (axisymmetric) of radius R: planar k_b (κ0² − 1/R²)/(2R), axisymmetric
+/// 2 k_b κ0 (κ0 R − 1)/R² (Pa). For the prestressed capsule, κ0 R = 1 + α.
+pub fn sphere_pressure(b: &Bending, radius: f64, measure: Measure) -> f64 {
+    let (k0, r) = (b.curvature0, radius);
+    match measure {
+        Measure::Planar => b.modulus * (k0 * k0 - 1.0 / (r * r)) / (2.0 * r),
+        Measure::Axisymmetric => 2.0 * b.modulus * k0 * (k0 * r - 1.0) / (r * r),
+    }
+}
+
 /// The bending stiffness as a tension (N/m) for the explicit-coupling limit of Δt: a zig-zag
 /// of amplitude δ on segments Δs has curvature ≈ 4δ/Δs², point force ≈ 16 k_b δ/Δs³, the force
 /// of a tension 4 k_b/Δs² on the same zig-zag.
@@ -333,20 +344,25 @@ mod tests {
         assert!((sphere / (2.0 * b.modulus) - 1.0).abs() < 1e-3, "sphere {sphere}");
     }
 
-    /// The bending pressure on a prestressed sphere: Σ G_k · n_k over the meridian equals
-    /// dW_b/dR = (dW_b/dV)(dV/dR), with dW_b/dV = 2 k_b κ0 (κ0 R − 1)/R² and V = (2/3) R³ per
-    /// radian.
+    /// The bending pressure of a prestressed circle / sphere: Σ G_k · X_k/R over the curve is
+    /// dW_b/dR = p dA/dR, dA/dR = 2πR per unit depth (planar, closed circle) and
+    /// dV/dR = 2R² per radian (axisymmetric), p = [`sphere_pressure`].
     #[test]
-    fn bending_pressure_of_an_inflated_sphere() {
+    fn bending_pressure_of_an_inflated_circle_and_sphere() {
         let (a0, alpha) = (4e-4, 0.1);
         let b = Bending { modulus: 2.0e-12, curvature0: 1.0 / a0 };
         let r = a0 * (1.0 + alpha);
-        let m = circle(161, r, alpha, Topology::OpenHalf);
-        let g = bending_forces(&m, Measure::Axisymmetric, &b);
-        let d_w_d_r: f64 = g.iter().zip(&m.points).map(|(gk, x)| (gk[0] * x[0] + gk[1] * x[1]) / r).sum();
-        let k0 = b.curvature0;
-        let exact = 2.0 * b.modulus * k0 * (k0 * r - 1.0) / (r * r) * 2.0 * r * r;
-        assert!((d_w_d_r / exact - 1.0).abs() < 5e-3, "{d_w_d_r} vs {exact}");
+        for (topology, measure, area_rate) in [
+            (Topology::Closed, Measure::Planar, 2.0 * std::f64::consts::PI * r),
+            (Topology::OpenHalf, Measure::Axisymmetric, 2.0 * r * r),
+        ] {
+            let m = circle(161, r, alpha, topology);
+            let g = bending_forces(&m, measure, &b);
+            let d_w_d_r: f64 = g.iter().zip(&m.points).map(|(gk, x)| (gk[0] * x[0] + gk[1] * x[1]) / r).sum();
+            let exact = sphere_pressure(&b, r, measure) * area_rate;
+            assert!(exact > 0.0);
+            assert!((d_w_d_r / exact - 1.0).abs() < 5e-3, "{measure:?}: {d_w_d_r} vs {exact}");
+        }
     }
 
     #[test]
