@@ -207,9 +207,9 @@ impl CapsuleStage {
     /// (I + Δt M K(X)) δ = −[X − X* + Δt M (G(X) − G(X_k))], X += δ, at most
     /// `membrane_iterations` times (1: the linearly implicit update) or until the residual has
     /// dropped by 1e-8. `g_old` = G(X_k), the forces the fluid step used; M is taken at X*.
-    /// Each 2n × 2n block-banded system (tridiagonal; pentadiagonal with bending) is the same on every rank and is solved there
-    /// with PETSc (LU, options prefix `membrane_`); the end points of an open membrane stay on
-    /// the axis.
+    /// Each 2n × 2n block-banded system (tridiagonal; pentadiagonal with bending) is the same
+    /// on every rank and is solved there with PETSc (LU, options prefix `membrane_`); the end
+    /// points of an open membrane stay on the axis.
     pub fn semi_implicit_update(&mut self, dt: f64, viscosity: f64, g_old: &[[f64; 2]]) -> Result<()> {
         let n = self.membrane.n_points();
         debug_assert_eq!(g_old.len(), n);
