@@ -344,13 +344,13 @@ impl CapsuleStage {
         let h = self.law.thickness;
         let k = self.law.young_modulus() * h / (1.0 - self.law.poisson * self.law.poisson);
         let tmax = self.t1_t2().iter().fold(0.0f64, |a, t| a.max(t.0.abs()).max(t.1.abs()));
+        let ds = self.membrane.lengths().into_iter().fold(f64::INFINITY, f64::min);
         let contact = self.contact.as_ref().map_or(0.0, |c| c.stiffness_scale(&self.membrane));
-        let bending = self.bending.as_ref().map_or(0.0, |b| bending::stiffness_scale(&self.membrane, b));
+        let bending = self.bending.as_ref().map_or(0.0, |b| bending::stiffness_scale(b, ds));
         let stiff = k + tmax * h + contact + bending;
         if !(stiff > 0.0) {
             return f64::MAX;
         }
-        let ds = self.membrane.lengths().iter().cloned().fold(f64::INFINITY, f64::min);
         4.0 * viscosity * ds / stiff
     }
 

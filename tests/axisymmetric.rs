@@ -55,16 +55,8 @@ fn constricted_capillary_coarse_parallel() {
     let (d1, s) = run_case("constricted_capillary_coarse.toml", 1, "ax_cc_np1", &["--set", "time.t_end=0.3"]);
     let (d2, _) = run_case("constricted_capillary_coarse.toml", 2, "ax_cc_np2", &["--set", "time.t_end=0.3"]);
     assert!(num(&s, "dp_max") > num(&s, "dp_c"));
-    let (h, ra) = series(&d1);
-    let (_, rb) = series(&d2);
-    assert_eq!(ra.len(), rb.len());
-    for name in ["dp", "x_cg", "area_or_volume", "l_x", "l_r", "t1_max"] {
-        let c = h.iter().position(|x| x == name).unwrap();
-        let scale = ra.iter().map(|r| r[c].abs()).fold(0.0, f64::max);
-        for (k, (x, y)) in ra.iter().zip(&rb).enumerate() {
-            assert!((x[c] - y[c]).abs() <= 1e-6 * scale, "{name} step {k}: {} vs {}", x[c], y[c]);
-        }
-    }
+    let columns = ["dp", "x_cg", "area_or_volume", "l_x", "l_r", "t1_max"].map(|c| (c, 0.0));
+    assert_columns_equal(&d1, &d2, &columns, 1e-6);
 }
 
 /// The semi-implicit membrane update (the case file's) runs the coarse constricted capillary
@@ -137,14 +129,6 @@ fn bending_in_the_straight_capillary_serial_and_parallel() {
     let (d2, _) = run_case("straight_capillary_coarse.toml", 2, "ax_bending_np2", &args);
     let (gs, a) = (1e-3 * 1e-3 / 0.1, 0.9 * 0.5e-3);
     assert!(rel(num(&s, "bending_modulus"), 1.6e-4 * gs * a * a) < 1e-12);
-    let (h, ra) = series(&d1);
-    let (_, rb) = series(&d2);
-    assert_eq!(ra.len(), rb.len());
-    for name in ["dp", "x_cg", "area_or_volume", "l_x", "l_r", "x_rear"] {
-        let c = h.iter().position(|x| x == name).unwrap();
-        let scale = ra.iter().map(|r| r[c].abs()).fold(0.0, f64::max);
-        for (k, (x, y)) in ra.iter().zip(&rb).enumerate() {
-            assert!((x[c] - y[c]).abs() <= 1e-6 * scale, "{name} step {k}: {} vs {}", x[c], y[c]);
-        }
-    }
+    let columns = ["dp", "x_cg", "area_or_volume", "l_x", "l_r", "x_rear"].map(|c| (c, 0.0));
+    assert_columns_equal(&d1, &d2, &columns, 1e-6);
 }

@@ -9,10 +9,7 @@ use common::*;
 /// Every column of two series agrees to `tol` relative to the column's largest value, or to
 /// a physical floor where the column is only noise (ΔP of a static capsule, u_cg in shear).
 fn assert_series_equal(a: &std::path::Path, b: &std::path::Path, tol: f64) {
-    let (h, ra) = series(a);
-    let (_, rb) = series(b);
-    assert_eq!(ra.len(), rb.len(), "row counts");
-    for (name, floor) in [
+    let columns = [
         ("dp", 1e-2),
         ("x_cg", 1e-3),
         ("u_cg", 1e-4),
@@ -22,13 +19,8 @@ fn assert_series_equal(a: &std::path::Path, b: &std::path::Path, tol: f64) {
         ("theta", 1e-2),
         ("t1_max", 1e-2),
         ("l_x", 1e-4),
-    ] {
-        let c = h.iter().position(|x| x == name).unwrap();
-        let scale = ra.iter().map(|r| r[c].abs()).fold(floor, f64::max).max(1e-300);
-        for (k, (x, y)) in ra.iter().zip(&rb).enumerate() {
-            assert!((x[c] - y[c]).abs() <= tol * scale, "{name} step {k}: {} vs {} (scale {scale})", x[c], y[c]);
-        }
-    }
+    ];
+    assert_columns_equal(a, b, &columns, tol);
 }
 
 /// A prestressed capsule at rest: inner minus outer pressure is the Laplace jump T0 h / a

@@ -90,6 +90,13 @@ impl std::ops::Sub for Dual {
     }
 }
 
+impl std::ops::Neg for Dual {
+    type Output = Dual;
+    fn neg(self) -> Dual {
+        Dual { v: -self.v, d: self.d.map(|x| -x) }
+    }
+}
+
 impl std::ops::Mul for Dual {
     type Output = Dual;
     fn mul(self, o: Dual) -> Dual {
@@ -151,11 +158,12 @@ fn point_energy(q: [Dual; 6], kind: Stencil, b: &Bending) -> Dual {
             if r.v <= 0.0 {
                 return Dual::constant(0.0);
             }
-            let kappa2 = (Dual::constant(0.0) - c[0]) / (lc * r);
+            let kappa2 = -c[0] / (lc * r);
             let e2 = kappa2 - k0;
             r * lbar * (e1 * e1 + e2 * e2)
         }
-        Stencil::Pole => Dual::constant(0.125) * la * la * two * e1 * e1,
+        // ℓ²/8 times the two equal curvature terms
+        Stencil::Pole => Dual::constant(0.25) * la * la * e1 * e1,
         Stencil::Mirror => half * la * e1 * e1,
     };
     Dual::constant(0.5 * b.modulus) * sum
@@ -185,7 +193,7 @@ fn stencils(m: &Membrane, measure: Measure) -> Vec<(Stencil, [usize; 3], [bool; 
     }
 }
 
-/// Evaluate every stencil's term with derivatives; `visit(points, term)`.
+/// Evaluate every stencil's term with its derivatives; `visit(point indices, term, mirrored)`.
 fn for_each_term(m: &Membrane, measure: Measure, b: &Bending, mut visit: impl FnMut([usize; 3], &Dual, [bool; 3])) {
     for (kind, idx, mirror) in stencils(m, measure) {
         let mut q = [Dual::constant(0.0); 6];
@@ -209,7 +217,8 @@ pub fn bending_energy(m: &Membrane, measure: Measure, b: &Bending) -> f64 {
 }
 
 /// The bending point forces G_k = ∂W_b/∂X_k (N per unit depth, or per radian). The y forces
-/// of the end points of an open meridian are zero (they stay on the axis).
+/// of the end points of an open meridian are zero: the mirror half's terms cancel them (and
+/// the end points stay on the axis).
 pub fn bending_forces(m: &Membrane, measure: Measure, b: &Bending) -> Vec<[f64; 2]> {
     let mut g = vec![[0.0; 2]; m.n_points()];
     for_each_term(m, measure, b, |idx, t, mirror| {
@@ -243,9 +252,8 @@ pub fn sphere_pressure(b: &Bending, radius: f64, measure: Measure) -> f64 {
 
 /// The bending stiffness as a tension (N/m) for the explicit-coupling limit of Δt: a zig-zag
 /// of amplitude δ on segments Δs has curvature ≈ 4δ/Δs², point force ≈ 16 k_b δ/Δs³, the force
-/// of a tension 4 k_b/Δs² on the same zig-zag.
-pub fn stiffness_scale(m: &Membrane, b: &Bending) -> f64 {
-    let ds = m.lengths().into_iter().fold(f64::INFINITY, f64::min);
+/// of a tension 4 k_b/Δs² on the same zig-zag; `ds` is the shortest segment.
+pub fn stiffness_scale(b: &Bending, ds: f64) -> f64 {
     if ds.is_finite() && ds > 0.0 {
         4.0 * b.modulus / (ds * ds)
     } else {
@@ -383,11 +391,28 @@ mod tests {
         assert!((e1 - e0).abs() <= 1e-9 * e0.abs());
     }
 
+    /// A radial zig-zag δ(−1)^k on the unstressed circle: each point carries the bending force
+    /// 16 k_b δ/Δs³, what a tension `stiffness_scale` gives on the same zig-zag (4 T δ/Δs).
     #[test]
-    fn stiffness_scale_is_four_k_over_the_shortest_segment_squared() {
-        let b = Bending { modulus: 2.0e-12, curvature0: 0.0 };
-        let m = circle(64, 4e-4, 0.0, Topology::Closed);
+    fn stiffness_scale_is_the_tension_of_a_zig_zag() {
+        let r = 4e-4;
+        let b = Bending { modulus: 2.0e-12, curvature0: 1.0 / r };
+        let mut m = circle(64, r, 0.0, Topology::Closed);
         let ds = m.length(0);
-        assert!((stiffness_scale(&m, &b) - 4.0 * b.modulus / (ds * ds)).abs() < 1e-9 * stiffness_scale(&m, &b));
+        let delta = 1e-3 * ds;
+        for (k, p) in m.points.iter_mut().enumerate() {
+            let s = if k % 2 == 0 { delta } else { -delta };
+            let n = [p[0] / r, p[1] / r];
+            p[0] += s * n[0];
+            p[1] += s * n[1];
+        }
+        let tension = stiffness_scale(&b, ds);
+        let g = bending_forces(&m, Measure::Planar, &b);
+        for (k, (gk, p)) in g.iter().zip(&m.points).enumerate() {
+            let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            let normal = sign * (gk[0] * p[0] + gk[1] * p[1]) / p[0].hypot(p[1]);
+            assert!((normal / (4.0 * tension * delta / ds) - 1.0).abs() < 0.02, "point {k}: {normal}");
+        }
+        assert_eq!(stiffness_scale(&b, 0.0), 0.0);
     }
 }

@@ -70,6 +70,21 @@ pub fn series(dir: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     (header, rows)
 }
 
+/// The columns `(name, floor)` of two series agree to `tol` relative to the column's largest
+/// magnitude (or `floor`, where the column is only noise), row by row.
+pub fn assert_columns_equal(a: &Path, b: &Path, columns: &[(&str, f64)], tol: f64) {
+    let (h, ra) = series(a);
+    let (_, rb) = series(b);
+    assert_eq!(ra.len(), rb.len(), "row counts");
+    for &(name, floor) in columns {
+        let c = h.iter().position(|x| x == name).unwrap_or_else(|| panic!("no column {name}"));
+        let scale = ra.iter().map(|r| r[c].abs()).fold(floor, f64::max).max(1e-300);
+        for (k, (x, y)) in ra.iter().zip(&rb).enumerate() {
+            assert!((x[c] - y[c]).abs() <= tol * scale, "{name} step {k}: {} vs {} (scale {scale})", x[c], y[c]);
+        }
+    }
+}
+
 pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
 }
