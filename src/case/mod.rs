@@ -119,6 +119,36 @@ pub struct Case {
     pub checkpoint_every: usize,
     pub progress_every: Option<usize>,
     pub petsc_options: String,
+    /// The `[numerics]` knobs, defaults filled in.
+    pub numerics: Numerics,
+}
+
+/// The numerical knobs of `[numerics]` (see [`schema::NumericsSection`] for their meaning).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Numerics {
+    pub split_fraction: f64,
+    pub merge_fraction: f64,
+    pub max_fold: usize,
+    pub regrow_after: usize,
+    pub dt_min_fraction: f64,
+    pub stability_factor: f64,
+    pub startup_tolerance: f64,
+    pub jump_band: f64,
+}
+
+impl Default for Numerics {
+    fn default() -> Self {
+        Numerics {
+            split_fraction: 0.5,
+            merge_fraction: 0.2,
+            max_fold: 4,
+            regrow_after: 50,
+            dt_min_fraction: 1.0 / 1024.0,
+            stability_factor: 4.0,
+            startup_tolerance: 1e-3,
+            jump_band: 2.0,
+        }
+    }
 }
 
 impl Case {
@@ -155,12 +185,15 @@ impl Case {
     }
     /// Wall half height H(x) (eq. 3-1); the shear box returns half its side.
     pub fn wall(&self, x: f64) -> f64 {
-        self.wall_profile()(x)
+        self.wall_profile().height(x)
     }
-    /// H(x) as a closure owning only the three numbers it needs (for the wall repulsion).
-    pub fn wall_profile(&self) -> impl Fn(f64) -> f64 + Send + Sync + 'static {
-        let (hs, h0, length) = (self.half_height, self.throat_half_height(), self.length);
-        move |x| 0.5 * (hs + h0) + 0.5 * (hs - h0) * (2.0 * std::f64::consts::PI * x / length).cos()
+    /// The wall profile H(x) of eq. 3-1 (three numbers).
+    pub fn wall_profile(&self) -> crate::mesh::WallProfile {
+        crate::mesh::WallProfile {
+            inlet_half_height: self.half_height,
+            throat_half_height: self.throat_half_height(),
+            length: self.length,
+        }
     }
 }
 
@@ -419,6 +452,7 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         checkpoint_every,
         progress_every,
         petsc_options,
+        numerics: Numerics::default(),
     };
     if let Some(c) = &file.capsule {
         case.capsule = Some(validate_capsule(&case, c)?);
@@ -441,7 +475,56 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         Some(k) if (1..=20).contains(&k) => k as usize,
         Some(k) => return input(format!("time.membrane_iterations = {k}: allowed are integers 1 to 20")),
     };
+    if case.capsule.is_some() && case.time.is_none() {
+        return input("[time] is missing: a capsule run is transient; give time.dt and time.t_end");
+    }
+    if let Some(n) = &file.numerics {
+        case.numerics = validate_numerics(n)?;
+    }
     Ok(case)
+}
+
+/// `[numerics]`: every knob within the range where it means something.
+fn validate_numerics(n: &schema::NumericsSection) -> Result<Numerics> {
+    let d = Numerics::default();
+    let real = |key: &str, v: Option<f64>, default: f64, lo: f64, hi: f64| -> Result<f64> {
+        match v {
+            None => Ok(default),
+            Some(x) if x > lo && x <= hi => Ok(x),
+            Some(x) => input(format!("numerics.{key} = {x}: allowed ({lo}, {hi}]")),
+        }
+    };
+    let count = |key: &str, v: Option<i64>, default: usize, lo: i64, hi: i64| -> Result<usize> {
+        match v {
+            None => Ok(default),
+            Some(k) if (lo..=hi).contains(&k) => Ok(k as usize),
+            Some(k) => input(format!("numerics.{key} = {k}: allowed integers {lo} to {hi}")),
+        }
+    };
+    let split_fraction = real("split_fraction", n.split_fraction, d.split_fraction, 0.0, 4.0)?;
+    let merge_fraction = real("merge_fraction", n.merge_fraction, d.merge_fraction, 0.0, 0.45)?;
+    Ok(Numerics {
+        split_fraction,
+        merge_fraction,
+        max_fold: count("max_fold", n.max_fold, d.max_fold, 2, 64)?,
+        regrow_after: count("regrow_after", n.regrow_after, d.regrow_after, 1, 1_000_000)?,
+        dt_min_fraction: real("dt_min_fraction", n.dt_min_fraction, d.dt_min_fraction, 0.0, 1.0)?,
+        stability_factor: real("stability_factor", n.stability_factor, d.stability_factor, 0.0, 100.0)?,
+        startup_tolerance: real("startup_tolerance", n.startup_tolerance, d.startup_tolerance, 0.0, 0.5)?,
+        jump_band: real("jump_band", n.jump_band, d.jump_band, 0.0, 100.0)?,
+    })
+}
+
+/// Checks that need the rank count: the mesh is split in x-slabs, at least one element
+/// column per rank.
+pub fn check_ranks(case: &Case, ranks: usize) -> Result<()> {
+    if case.nex < ranks {
+        return input(format!(
+            "mesh.nex = {}: fewer element columns than MPI ranks ({ranks}); the mesh is split in x-slabs, allowed nex ≥ ranks",
+            case.nex
+        ));
+    }
+    Ok(())
 }
 
 fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsuleParams> {

@@ -21,6 +21,8 @@ pub struct CaseFile {
     pub output: Option<OutputSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub petsc: Option<PetscSection>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub numerics: Option<NumericsSection>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -118,7 +120,8 @@ pub struct TimeSection {
     /// steady flow, default with a capsule, so ΔP/ΔPc starts at 1 and only the capsule moves it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start: Option<String>,
-    /// Adaptive Δt: halve on a failed step and retry, grow back after 20 good steps
+    /// Adaptive Δt: halve on a failed step and retry, grow back after `numerics.regrow_after`
+    /// good steps
     /// (default false: a failed step ends the run with exit 3).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub adaptive: Option<bool>,
@@ -174,4 +177,36 @@ pub struct OutputSection {
 pub struct PetscSection {
     /// PETSc options database string; the command line after `--` wins over these.
     pub options: String,
+}
+
+/// Numerical knobs with tested defaults (all optional; echoed in `summary.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NumericsSection {
+    /// Membrane remeshing: split segments longer than this fraction of the local element size
+    /// (default 0.5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub split_fraction: Option<f64>,
+    /// Merge segments shorter than this fraction of the split length (default 0.2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub merge_fraction: Option<f64>,
+    /// Widest grid-scale fold (segments between the crossing pair) that is cut out (default 4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_fold: Option<i64>,
+    /// Adaptive Δt: good steps before Δt doubles again (default 50).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub regrow_after: Option<i64>,
+    /// Adaptive Δt: the smallest Δt tried, as a fraction of time.dt (default 1/1024).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt_min_fraction: Option<f64>,
+    /// The factor c of the explicit-coupling estimate Δt ≲ c μ Δs / stiffness (default 4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stability_factor: Option<f64>,
+    /// Start from rest: ΔPmax counts once the single-phase start-up transient at the same Δt
+    /// is within this fraction of ΔPc (default 1e-3).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub startup_tolerance: Option<f64>,
+    /// Band around the membrane left out of the pressure jump, in element sizes (default 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jump_band: Option<f64>,
 }

@@ -28,6 +28,8 @@ pub struct BoundaryConditions {
     pub traction: Traction,
     /// Edges over which the inlet pressure is averaged (left side, x = 0).
     pub inlet: Vec<NaturalEdge>,
+    /// Edges over which the outlet pressure is averaged (right side, x = L).
+    pub outlet: Vec<NaturalEdge>,
 }
 
 impl BoundaryConditions {
@@ -41,6 +43,8 @@ impl BoundaryConditions {
         let mut natural = Vec::new();
         let inlet: Vec<NaturalEdge> =
             (0..mesh.ney).map(|ey| NaturalEdge { ex: 0, ey, edge: Edge::Left }).collect();
+        let outlet: Vec<NaturalEdge> =
+            (0..mesh.ney).map(|ey| NaturalEdge { ex: mesh.nex - 1, ey, edge: Edge::Right }).collect();
         let v_mean = case.speed;
         match case.scene {
             Scene::ConstrictedChannel | Scene::ConstrictedCapillary => {
@@ -66,6 +70,6 @@ impl BoundaryConditions {
                 natural.extend((0..mesh.ney).map(|ey| NaturalEdge { ex: mesh.nex - 1, ey, edge: Edge::Right }));
             }
         }
-        BoundaryConditions { dirichlet, natural, traction: Traction::FullyDeveloped { p_out: 0.0 }, inlet }
+        BoundaryConditions { dirichlet, natural, traction: Traction::FullyDeveloped { p_out: 0.0 }, inlet, outlet }
     }
 }

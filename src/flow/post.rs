@@ -2,7 +2,7 @@
 //! error norms against an exact solution, and the nodal fields for output.
 
 use super::bc::NaturalEdge;
-use super::problem::{gather, FluidProblem};
+use super::problem::{gather, FluidProblem, LocalField};
 use crate::fem::geometry::{EdgeGeometry, ElementGeometry, Geometry};
 use crate::fem::kernels::{eval_pressure, eval_velocity, eval_velocity_grad};
 use crate::fem::p1disc::P1Frame;
@@ -27,34 +27,35 @@ pub fn reduce_max(comm: &SimpleCommunicator, values: &[f64]) -> Vec<f64> {
     out
 }
 
-/// Mean inlet pressure p_in: (1/Hs) ∫ p dy planar, (2/Rs²) ∫ p r dr axisymmetric, i.e. the
-/// average of p over the inlet section with the scene's measure. Collective.
-pub fn inlet_pressure(
+/// Mean pressure over a section of natural edges (the inlet x = 0 or the outlet x = L):
+/// (1/Hs) ∫ p dy planar, (2/Rs²) ∫ p r dr axisymmetric, i.e. the average of p over the
+/// section with the scene's measure. p_in − p_out is ΔP (SPEC §2). Collective.
+pub fn section_pressure(
     comm: &SimpleCommunicator,
-    problem: &mut FluidProblem,
+    problem: &FluidProblem,
     mesh: &StructuredMesh,
-    inlet: &[NaturalEdge],
-    x: &Vector,
-) -> Result<f64> {
-    let geometry = problem.geometry;
-    let layout = problem.layout.clone();
+    section: &[NaturalEdge],
+    field: &LocalField,
+) -> f64 {
+    let layout = &problem.layout;
     let (e0, e1) = layout.my_elem_cols();
-    let xl_vec = problem.localize(x)?;
     let mut sums = [0.0, 0.0];
-    xl_vec.read_local_form(|xl| {
-        for e in inlet.iter().filter(|e| e.ex >= e0 && e.ex < e1) {
-            let coords = mesh.element_coords(e.ex, e.ey);
-            let eg = EdgeGeometry::new(&coords, e.edge, 3, geometry);
-            let local = layout.element_dofs(e.ex, e.ey).map(|g| layout.local_index(g));
-            let (_, p) = gather(xl, &local);
-            for q in 0..eg.weight.len() {
-                sums[0] += eval_pressure(&eg.chi[q], &p) * eg.weight[q];
-                sums[1] += eg.weight[q];
-            }
+    for e in section.iter().filter(|e| e.ex >= e0 && e.ex < e1) {
+        let coords = mesh.element_coords(e.ex, e.ey);
+        let eg = EdgeGeometry::new(&coords, e.edge, 3, problem.geometry);
+        let local = layout.element_dofs(e.ex, e.ey).map(|g| layout.local_index(g));
+        let (_, p) = field.gather(&local);
+        for q in 0..eg.weight.len() {
+            sums[0] += eval_pressure(&eg.chi[q], &p) * eg.weight[q];
+            sums[1] += eg.weight[q];
         }
-    })?;
+    }
     let s = reduce_sum(comm, &sums);
-    Ok(if s[1] > 0.0 { s[0] / s[1] } else { 0.0 })
+    if s[1] > 0.0 {
+        s[0] / s[1]
+    } else {
+        0.0
+    }
 }
 
 /// Velocity at node (i, j), read by its owner and shared. Collective.

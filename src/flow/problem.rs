@@ -185,6 +185,32 @@ impl FluidProblem {
         Ok(&self.x_work)
     }
 
+    /// The rank's view of state `x` (owned and ghost values), made once and read by every
+    /// post-processing and coupling loop of a step. Collective (ghost update).
+    pub fn local_field(&mut self, x: &Vector) -> crate::petsc::Result<LocalField> {
+        let values = self.localize(x)?.read_local_form(|xl| xl.to_vec())?;
+        Ok(LocalField { values })
+    }
+
+    /// Sum `f(element, u, p)` over the rank's elements and then over all ranks: the one
+    /// "owned elements → gather → quadrature → reduce" loop. Collective.
+    pub fn reduce_over_elements<const N: usize>(
+        &self,
+        comm: &mpi::topology::SimpleCommunicator,
+        field: &LocalField,
+        mut f: impl FnMut(&ElementData, &[[f64; 2]; 9], &[f64; 3]) -> [f64; N],
+    ) -> [f64; N] {
+        let mut sums = [0.0; N];
+        for e in &self.elements {
+            let (u, p) = field.gather(&e.local);
+            for (s, v) in sums.iter_mut().zip(f(e, &u, &p)) {
+                *s += v;
+            }
+        }
+        let total = crate::flow::post::reduce_sum(comm, &sums);
+        std::array::from_fn(|i| total[i])
+    }
+
     /// Set the previous time level for the backward-Euler term.
     pub fn set_old_state(&mut self, x: &Vector) -> crate::petsc::Result<()> {
         self.u_old.copy_from(x)?;
@@ -305,6 +331,18 @@ impl FluidProblem {
 fn dirichlet_of(mesh: &StructuredMesh, layout: &DofLayout, bc: &BoundaryConditions, g: usize) -> Option<f64> {
     let (i, j, c) = layout.velocity_node(g)?;
     bc.dirichlet[mesh.node_index(i, j)][c]
+}
+
+/// A rank's copy of a state's owned and ghost values ([`FluidProblem::local_field`]).
+pub struct LocalField {
+    values: Vec<f64>,
+}
+
+impl LocalField {
+    /// The nine nodal velocities and three pressure coefficients of an element.
+    pub fn gather(&self, local: &[usize; 21]) -> ([[f64; 2]; 9], [f64; 3]) {
+        gather(&self.values, local)
+    }
 }
 
 /// Element velocity (9 × 2) and pressure (3) from a local-form array.

@@ -5,8 +5,7 @@
 use super::{interpolate, Location, Locator};
 use crate::error::{Error, Result};
 use crate::flow::post::reduce_sum;
-use crate::flow::problem::{gather, FluidProblem};
-use crate::petsc::Vector;
+use crate::flow::problem::{FluidProblem, LocalField};
 use mpi::topology::SimpleCommunicator;
 
 /// Locate every point; a point outside the fluid is a solver failure naming it.
@@ -38,24 +37,19 @@ pub fn set_point_forces(problem: &mut FluidProblem, locs: &[Location], forces: &
 /// Velocity of the state `x` at every located point, on every rank. Collective.
 pub fn velocities(
     comm: &SimpleCommunicator,
-    problem: &mut FluidProblem,
-    x: &Vector,
+    problem: &FluidProblem,
+    field: &LocalField,
     locs: &[Location],
 ) -> Result<Vec<[f64; 2]>> {
-    let locals: Vec<Option<[usize; 21]>> =
-        locs.iter().map(|l| problem.owned_element(l.ex, l.ey).map(|e| problem.elements[e].local)).collect();
     let mut flat = vec![0.0; 2 * locs.len()];
-    let xl = problem.localize(x)?;
-    xl.read_local_form(|xl| {
-        for (k, (l, local)) in locs.iter().zip(&locals).enumerate() {
-            if let Some(local) = local {
-                let (u, _) = gather(xl, local);
-                let v = interpolate(l, &u);
-                flat[2 * k] = v[0];
-                flat[2 * k + 1] = v[1];
-            }
+    for (k, l) in locs.iter().enumerate() {
+        if let Some(e) = problem.owned_element(l.ex, l.ey) {
+            let (u, _) = field.gather(&problem.elements[e].local);
+            let v = interpolate(l, &u);
+            flat[2 * k] = v[0];
+            flat[2 * k + 1] = v[1];
         }
-    })?;
+    }
     let out = reduce_sum(comm, &flat);
     Ok(out.chunks(2).map(|c| [c[0], c[1]]).collect())
 }

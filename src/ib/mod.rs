@@ -9,6 +9,7 @@
 //! ∫ T1 h t1·dW is exact for straight segments whatever elements they cross (W is continuous),
 //! so the thesis's extra mid-segment nodes (fig. 4.4) are not needed.
 
+pub mod capsule;
 pub mod coupling;
 
 use crate::fem::geometry::inverse_map;

@@ -31,6 +31,7 @@
 //! R = (1+α) a0: 2 k_b (1+α) α / R³).
 
 use super::curve::{Membrane, Topology};
+use super::dual::Dual;
 use super::metrics::Measure;
 
 /// The linear bending law: modulus and spontaneous curvature.
@@ -40,83 +41,6 @@ pub struct Bending {
     pub modulus: f64,
     /// κ0 = 1/a0 (1/m), the curvature of the unstressed capsule.
     pub curvature0: f64,
-}
-
-/// A value with its derivatives with respect to the six coordinates of a point's stencil
-/// (x, y of X_{k−1}, X_k, X_{k+1}).
-#[derive(Clone, Copy, Debug)]
-struct Dual {
-    v: f64,
-    d: [f64; 6],
-}
-
-impl Dual {
-    fn constant(v: f64) -> Dual {
-        Dual { v, d: [0.0; 6] }
-    }
-    fn variable(v: f64, i: usize) -> Dual {
-        let mut d = [0.0; 6];
-        d[i] = 1.0;
-        Dual { v, d }
-    }
-    fn map(self, f: f64, df: f64) -> Dual {
-        Dual { v: f, d: self.d.map(|x| df * x) }
-    }
-    fn sqrt(self) -> Dual {
-        let s = self.v.sqrt();
-        self.map(s, if s > 0.0 { 0.5 / s } else { 0.0 })
-    }
-}
-
-impl std::ops::Add for Dual {
-    type Output = Dual;
-    fn add(self, o: Dual) -> Dual {
-        let mut d = self.d;
-        for (a, b) in d.iter_mut().zip(o.d) {
-            *a += b;
-        }
-        Dual { v: self.v + o.v, d }
-    }
-}
-
-impl std::ops::Sub for Dual {
-    type Output = Dual;
-    fn sub(self, o: Dual) -> Dual {
-        let mut d = self.d;
-        for (a, b) in d.iter_mut().zip(o.d) {
-            *a -= b;
-        }
-        Dual { v: self.v - o.v, d }
-    }
-}
-
-impl std::ops::Neg for Dual {
-    type Output = Dual;
-    fn neg(self) -> Dual {
-        Dual { v: -self.v, d: self.d.map(|x| -x) }
-    }
-}
-
-impl std::ops::Mul for Dual {
-    type Output = Dual;
-    fn mul(self, o: Dual) -> Dual {
-        let mut d = [0.0; 6];
-        for i in 0..6 {
-            d[i] = self.d[i] * o.v + self.v * o.d[i];
-        }
-        Dual { v: self.v * o.v, d }
-    }
-}
-
-impl std::ops::Div for Dual {
-    type Output = Dual;
-    fn div(self, o: Dual) -> Dual {
-        let mut d = [0.0; 6];
-        for i in 0..6 {
-            d[i] = (self.d[i] * o.v - self.v * o.d[i]) / (o.v * o.v);
-        }
-        Dual { v: self.v / o.v, d }
-    }
 }
 
 /// Which curvatures and weight a point's energy term uses.

@@ -20,17 +20,29 @@
 //! pushing pressure closes it. Gaps below δ/50 are evaluated at δ/50 (a point on or across the
 //! wall is a solver failure elsewhere).
 //!
-//! The point force is p times the membrane area belonging to point k: ds_k (planar, per unit
-//! depth) or r_k ds_k (axisymmetric, per radian, as the meridional terms of eq. 4-15), with
-//! ds_k half the sum of the adjacent segment lengths. It is a force the membrane exerts on
-//! the fluid, added to the elastic point forces G_k (so the semi-implicit update treats it
-//! implicitly through the same stiffness).
+//! The repulsion is the gradient of the film energy
+//!
+//! W_c = Σ_k A_k Φ(d_k, δ_k),   Φ(d, δ) = ∫_d^δ p(s) ds = p_c [δ²/d − 2δ ln(δ/d) − d]
+//!
+//! (Φ = 0 beyond the range; below δ/50, where p is capped, Φ continues linearly with slope
+//! −p(δ/50)), A_k the membrane area belonging to point k: ds_k (planar, per unit depth) or
+//! y_k ds_k (axisymmetric, per radian, as the meridional terms of eq. 4-15), ds_k half the sum
+//! of the adjacent segment lengths. Its point forces are G_c = ∂W_c/∂X, the sign convention
+//! of the elastic and bending terms (the fluid receives −G): since ∂d/∂X is the wall normal
+//! into the fluid n and ∂Φ/∂d = −p, G_c ≈ −p A_k n, so the fluid and the membrane with it are
+//! pushed away from the wall. (Until session 5 capflow added +p A n, a force on the fluid
+//! pointing into the wall.) The derivatives, including those of A_k, of δ(x) and of the
+//! wall's slope, are exact: each point's term is evaluated on [`Dual`] numbers over its
+//! three-point stencil. The semi-implicit update treats the repulsion implicitly through the
+//! same stiffness as the elastic forces.
 //!
 //! The volume correction leaves the membrane within the range where it is (see
 //! [`WallContact::correction_weights`]).
 
-use super::curve::Membrane;
+use super::curve::{Membrane, Topology};
+use super::dual::Dual;
 use super::metrics::Measure;
+use crate::mesh::WallProfile;
 
 /// The repulsion pressure p(d) (Pa) at normal gap `d` for range `delta` and scale `p_c`.
 pub fn repulsion_pressure(d: f64, delta: f64, p_c: f64) -> f64 {
@@ -50,7 +62,20 @@ pub fn repulsion_slope(d: f64, delta: f64, p_c: f64) -> f64 {
     2.0 * p_c * (delta / dd - 1.0) * delta / (dd * dd)
 }
 
+/// Φ(d, δ) = ∫_d^δ p(s) ds (J/m² per unit of A_k): the film energy per unit membrane area,
+/// zero beyond the range and continued linearly below δ/50 where p is capped.
+fn film_potential(d: Dual, delta: Dual, p_c: f64) -> Dual {
+    let integral = |d: Dual| (delta * delta / d - (delta / d).ln() * delta.scale(2.0) - d).scale(p_c);
+    let d_cap = delta.scale(1.0 / 50.0);
+    if d.v >= d_cap.v {
+        integral(d)
+    } else {
+        integral(d_cap) + (d_cap - d).scale(p_c * 49.0 * 49.0)
+    }
+}
+
 /// The wall y = H(x) of a channel or capillary half domain and the mesh rows under it.
+#[derive(Clone, Debug)]
 pub struct WallContact {
     /// c of δ = c H(x)/n_y.
     pub range_fraction: f64,
@@ -58,48 +83,85 @@ pub struct WallContact {
     pub pressure_scale: f64,
     /// Elements across the half height, n_y.
     pub ney: usize,
-    /// Length of the domain (m), for the slope's difference step.
-    pub length: f64,
-    /// H(x) (m).
-    pub wall: Box<dyn Fn(f64) -> f64 + Send + Sync>,
+    /// H(x).
+    pub wall: WallProfile,
+    /// Planar (per unit depth) or axisymmetric (per radian) membrane area.
+    pub measure: Measure,
 }
 
 impl WallContact {
-    /// Wall height H(x), slope H'(x) (central difference over 1e-7 L).
-    fn wall_and_slope(&self, x: f64) -> (f64, f64) {
-        let e = 1e-7 * self.length;
-        ((self.wall)(x), ((self.wall)(x + e) - (self.wall)(x - e)) / (2.0 * e))
-    }
-
     /// Normal gap d = (H(x) − y)/√(1 + H'²) of point `p`, the unit wall normal into the fluid
     /// (H', −1)/√(1 + H'²), and the range δ(x). The normal gap is the distance to the wall's
     /// tangent line at x, exact to O(d² H'') — well within δ for walls whose radius of
     /// curvature is many element sizes.
     pub fn gap(&self, p: [f64; 2]) -> (f64, [f64; 2], f64) {
-        let (h, s) = self.wall_and_slope(p[0]);
+        let (h, s) = (self.wall.height(p[0]), self.wall.slope(p[0]));
         let norm = (1.0 + s * s).sqrt();
         ((h - p[1]) / norm, [s / norm, -1.0 / norm], self.range_fraction * h / self.ney as f64)
     }
 
-    /// The repulsion point forces of membrane `m` (zero where every gap exceeds δ).
-    pub fn forces(&self, m: &Membrane, measure: Measure) -> Vec<[f64; 2]> {
+    /// Point k's term A_k Φ(d_k, δ_k) of W_c on the stencil `q` = [X_{k−1}, X_k, X_{k+1}];
+    /// a missing neighbour (`has` false, the ends of an open membrane) adds no length.
+    fn point_energy(&self, q: [Dual; 6], has: [bool; 2]) -> Dual {
+        let (h, s) = self.wall.height_and_slope_dual(q[2]);
+        let d = (h - q[3]) / (Dual::constant(1.0) + s * s).sqrt();
+        let delta = h.scale(self.range_fraction / self.ney as f64);
+        if d.v >= delta.v {
+            return Dual::constant(0.0);
+        }
+        let length = |i: usize| ((q[i] - q[2]) * (q[i] - q[2]) + (q[i + 1] - q[3]) * (q[i + 1] - q[3])).sqrt();
+        let mut ds = Dual::constant(0.0);
+        for (present, i) in has.into_iter().zip([0, 4]) {
+            if present {
+                ds = ds + length(i);
+            }
+        }
+        let area = match self.measure {
+            Measure::Planar => ds.scale(0.5),
+            Measure::Axisymmetric => ds.scale(0.5) * q[3],
+        };
+        area * film_potential(d, delta, self.pressure_scale)
+    }
+
+    /// Visit the terms of the points within range: `visit([k−1, k, k+1], term, has)`.
+    fn for_each_term(&self, m: &Membrane, mut visit: impl FnMut([usize; 3], &Dual, [bool; 2])) {
         let n = m.n_points();
-        let lengths = m.lengths();
-        let mut f = vec![[0.0; 2]; n];
-        for (k, fk) in f.iter_mut().enumerate() {
-            let (d, normal, delta) = self.gap(m.points[k]);
-            let p = repulsion_pressure(d, delta, self.pressure_scale);
-            if p == 0.0 {
+        let closed = m.topology == Topology::Closed;
+        for k in 0..n {
+            let (d, _, delta) = self.gap(m.points[k]);
+            if d >= delta || n < 2 {
                 continue;
             }
-            let area = 0.5 * self.adjacent_length(m, &lengths, k)
-                * match measure {
-                    Measure::Planar => 1.0,
-                    Measure::Axisymmetric => m.points[k][1],
-                };
-            *fk = [p * area * normal[0], p * area * normal[1]];
+            let has = [closed || k > 0, closed || k + 1 < n];
+            let idx = [(k + n - 1) % n, k, (k + 1) % n];
+            let mut q = [Dual::constant(0.0); 6];
+            for (j, &i) in idx.iter().enumerate() {
+                q[2 * j] = Dual::variable(m.points[i][0], 2 * j);
+                q[2 * j + 1] = Dual::variable(m.points[i][1], 2 * j + 1);
+            }
+            visit(idx, &self.point_energy(q, has), has);
         }
-        f
+    }
+
+    /// The film energy W_c (J per unit depth, or per radian).
+    pub fn energy(&self, m: &Membrane) -> f64 {
+        let mut w = 0.0;
+        self.for_each_term(m, |_, t, _| w += t.v);
+        w
+    }
+
+    /// The repulsion point forces G_c = ∂W_c/∂X (zero where every gap exceeds δ).
+    pub fn forces(&self, m: &Membrane) -> Vec<[f64; 2]> {
+        let mut g = vec![[0.0; 2]; m.n_points()];
+        self.for_each_term(m, |idx, t, has| {
+            for (j, &i) in idx.iter().enumerate() {
+                if j == 1 || has[j / 2] {
+                    g[i][0] += t.d[2 * j];
+                    g[i][1] += t.d[2 * j + 1];
+                }
+            }
+        });
+        g
     }
 
     /// Largest contact stiffness per unit length of membrane (N/m² · m = N/m, comparable to
@@ -153,8 +215,9 @@ mod tests {
     use super::*;
     use crate::membrane::Topology;
 
-    fn flat_wall(h: f64) -> WallContact {
-        WallContact { range_fraction: 0.5, pressure_scale: 2.0, ney: 10, length: 1.0, wall: Box::new(move |_| h) }
+    fn flat_wall(h: f64, measure: Measure) -> WallContact {
+        let wall = WallProfile { inlet_half_height: h, throat_half_height: h, length: 1.0 };
+        WallContact { range_fraction: 0.5, pressure_scale: 2.0, ney: 10, wall, measure }
     }
 
     #[test]
@@ -183,47 +246,45 @@ mod tests {
     }
 
     #[test]
-    fn gap_and_normal_of_a_tilted_wall() {
-        let s = 0.3;
-        let c = WallContact {
-            range_fraction: 1.0,
-            pressure_scale: 1.0,
-            ney: 4,
-            length: 1.0,
-            wall: Box::new(move |x| 1.0 + s * x),
-        };
-        let p = [0.2, 0.9];
+    fn gap_and_normal_of_a_sloping_wall() {
+        let wall = WallProfile { inlet_half_height: 1.0, throat_half_height: 0.4, length: 2.0 };
+        let c = WallContact { range_fraction: 1.0, pressure_scale: 1.0, ney: 4, wall, measure: Measure::Planar };
+        let p = [0.3, 0.7];
         let (d, n, delta) = c.gap(p);
-        // distance from p to the line y = 1 + s x
-        let exact = (1.0 + s * p[0] - p[1]) / (1.0 + s * s).sqrt();
-        assert!((d - exact).abs() < 1e-9);
+        let (h, s) = (wall.height(p[0]), wall.slope(p[0]));
+        // distance from p to the wall's tangent line at x
+        assert!((d - (h - p[1]) / (1.0 + s * s).sqrt()).abs() < 1e-15);
         assert!((n[0] * n[0] + n[1] * n[1] - 1.0).abs() < 1e-12);
-        // normal is orthogonal to the wall tangent (1, s) and points down into the fluid
-        assert!((n[0] + s * n[1]).abs() < 1e-9 && n[1] < 0.0);
-        assert!((delta - (1.0 + s * p[0]) / 4.0).abs() < 1e-12);
+        // normal is orthogonal to the wall tangent (1, H') and points down into the fluid
+        assert!((n[0] + s * n[1]).abs() < 1e-12 && n[1] < 0.0);
+        assert!((delta - h / 4.0).abs() < 1e-12);
     }
 
     #[test]
-    fn only_points_within_range_are_pushed_with_their_membrane_area() {
-        // open half membrane along y = 0.95 under a flat wall at 1: range 0.5 · 1/10 = 0.05
+    fn the_fluid_is_pushed_away_from_the_wall_with_the_film_pressure() {
+        // open half membrane along y ≈ 0.96 under a flat wall at 1: range 0.5 · 1/10 = 0.05
         let pts = vec![[0.0, 0.0], [0.1, 0.96], [0.2, 0.98], [0.3, 0.5], [0.4, 0.0]];
         let n = pts.len();
         let m = Membrane { topology: Topology::OpenHalf, points: pts, ref_length: vec![1.0; n - 1], ref_radius: vec![1.0; n - 1] };
-        let c = flat_wall(1.0);
         let lengths = m.lengths();
         for measure in [Measure::Planar, Measure::Axisymmetric] {
-            let f = c.forces(&m, measure);
-            assert_eq!(f[0], [0.0, 0.0]);
-            assert_eq!(f[3], [0.0, 0.0]);
-            assert_eq!(f[4], [0.0, 0.0]);
+            let c = flat_wall(1.0, measure);
+            let g = c.forces(&m);
+            assert_eq!(g[4], [0.0, 0.0]);
             for k in [1usize, 2] {
                 let d = 1.0 - m.points[k][1];
                 let w = if measure == Measure::Planar { 1.0 } else { m.points[k][1] };
-                let expect = -repulsion_pressure(d, 0.05, 2.0) * 0.5 * (lengths[k - 1] + lengths[k]) * w;
-                assert!(f[k][0].abs() < 1e-12);
-                assert!((f[k][1] - expect).abs() < 1e-12 * expect.abs(), "{k}: {} vs {expect}", f[k][1]);
+                let area = 0.5 * (lengths[k - 1] + lengths[k]) * w;
+                // the force on the fluid, −G, points away from the wall (−y) with p(d) A_k to
+                // leading order (the rest is Φ ∂A/∂y, Φ ≪ p d here)
+                let push = -g[k][1];
+                let pa = repulsion_pressure(d, 0.05, 2.0) * area;
+                assert!(push < 0.0, "{measure:?} point {k}: the fluid is pulled into the wall ({push})");
+                assert!((push + pa).abs() < 0.5 * pa, "{measure:?} point {k}: {push} vs −{pa}");
             }
+            assert!(c.energy(&m) > 0.0);
         }
+        let c = flat_wall(1.0, Measure::Planar);
         assert!(c.stiffness_scale(&m) > 0.0);
         // correction weights: 0 within δ = 0.05 (points 1 and 2), linear to 1 at 2δ, 1 beyond
         let w = c.correction_weights(&m);

@@ -140,23 +140,93 @@ pub fn relaxed_tensions(p: &LawParams, lambda1: f64, lambda2: f64) -> (f64, f64)
     if t1 >= 0.0 && t2 >= 0.0 {
         return (t1, t2);
     }
+    match relaxed_state(p, lambda1, lambda2, t1, t2) {
+        Relaxed::Taut => (t1, t2),
+        // the tension at the natural width, per unit of the smeared (wrinkled) width
+        Relaxed::WrinkledAcross1(w1) => (0.0, tensions(p, w1, lambda2).1 * w1 / lambda1),
+        Relaxed::WrinkledAcross2(w2) => (tensions(p, lambda1, w2).0 * w2 / lambda2, 0.0),
+        Relaxed::Slack => (0.0, 0.0),
+    }
+}
+
+/// The state of the relaxed membrane at (λ1, λ2) (see [`relaxed_tensions`]).
+enum Relaxed {
+    Taut,
+    /// Wrinkled across direction 1, with its natural width w1(λ2).
+    WrinkledAcross1(f64),
+    /// Wrinkled across direction 2, with its natural width w2(λ1).
+    WrinkledAcross2(f64),
+    Slack,
+}
+
+fn relaxed_state(p: &LawParams, lambda1: f64, lambda2: f64, t1: f64, t2: f64) -> Relaxed {
+    if t1 >= 0.0 && t2 >= 0.0 {
+        return Relaxed::Taut;
+    }
     if t1 < 0.0 {
         if let Some(w1) = natural_width(|l| tensions(p, l, lambda2).0, lambda1) {
-            let t2u = tensions(p, w1, lambda2).1;
-            if t2u > 0.0 {
-                return (0.0, t2u);
+            if tensions(p, w1, lambda2).1 > 0.0 {
+                return Relaxed::WrinkledAcross1(w1);
             }
         }
     }
     if t2 < 0.0 {
         if let Some(w2) = natural_width(|l| tensions(p, lambda1, l).1, lambda2) {
-            let t1u = tensions(p, lambda1, w2).0;
-            if t1u > 0.0 {
-                return (t1u, 0.0);
+            if tensions(p, lambda1, w2).0 > 0.0 {
+                return Relaxed::WrinkledAcross2(w2);
             }
         }
     }
-    (0.0, 0.0)
+    Relaxed::Slack
+}
+
+/// Strain energy per unit reference area w(λ1, λ2) (J/m²) of the hyperelastic laws, whose
+/// tensions are T_i h = (1/λ_j) ∂w/∂λ_i (so the point forces of eq. 4-15 are the exact
+/// gradient of W = Σ_e ℓ_e,ref r_e,ref w(λ1, λ2)):
+/// - Skalak: w = (Gs/4) [I1² + 2 I1 − 2 I2 + C I2²], I1 = λ1² + λ2² − 2, I2 = λ1² λ2² − 1;
+/// - Neo-Hookean: w = (Gs/2) [λ1² + λ2² + 1/(λ1² λ2²) − 3].
+///
+/// Hooke's law (eq. 3-19) is a stress–strain relation: its tensions satisfy the symmetry
+/// ∂(λ2 T1)/∂λ2 = ∂(λ1 T2)/∂λ1 only where (ε1 − ε2)(1 − 3ν) = 0, so it has no energy
+/// (None) and its axisymmetric forces are not conservative.
+pub fn energy_density(p: &LawParams, lambda1: f64, lambda2: f64) -> Option<f64> {
+    let gs = p.shear_modulus;
+    let (l1, l2) = (lambda1 * lambda1, lambda2 * lambda2);
+    match p.law {
+        Law::Hooke => None,
+        Law::Skalak => {
+            let (i1, i2) = (l1 + l2 - 2.0, l1 * l2 - 1.0);
+            Some(0.25 * gs * (i1 * i1 + 2.0 * i1 - 2.0 * i2 + SKALAK_C * i2 * i2))
+        }
+        Law::NeoHookean => Some(0.5 * gs * (l1 + l2 + 1.0 / (l1 * l2) - 3.0)),
+    }
+}
+
+/// The relaxed energy of [`relaxed_tensions`]: w(λ1, λ2) where taut, w(w1(λ2), λ2) wrinkled
+/// across 1 (the smeared stretch below the natural width costs nothing), likewise across 2,
+/// and 0 where slack.
+pub fn relaxed_energy_density(p: &LawParams, lambda1: f64, lambda2: f64) -> Option<f64> {
+    let (t1, t2) = tensions(p, lambda1, lambda2);
+    match relaxed_state(p, lambda1, lambda2, t1, t2) {
+        Relaxed::Taut => energy_density(p, lambda1, lambda2),
+        Relaxed::WrinkledAcross1(w1) => energy_density(p, w1, lambda2),
+        Relaxed::WrinkledAcross2(w2) => energy_density(p, lambda1, w2),
+        Relaxed::Slack => energy_density(p, 1.0, 1.0),
+    }
+}
+
+/// Strain energy per unit reference length w(λ1) (J/m²) of the planar strip (λ2 = 1), with
+/// T1 h = dw/dλ1 for all three laws: Hooke K h (λ1 − 1)²/2 with K = E/(1 − ν²) (eq. 3-8); Skalak and Neo-Hookean [`energy_density`](λ1, 1).
+pub fn planar_energy_density(p: &LawParams, lambda1: f64) -> f64 {
+    match p.law {
+        Law::Hooke => 0.5 * p.plane_modulus() * p.thickness * (lambda1 - 1.0).powi(2),
+        Law::Skalak | Law::NeoHookean => energy_density(p, lambda1, 1.0).unwrap_or(0.0),
+    }
+}
+
+/// The relaxed planar energy: w(max(λ1, 1)) (the natural length is λ1 = 1 for all laws).
+pub fn relaxed_planar_energy_density(p: &LawParams, lambda1: f64) -> f64 {
+    planar_energy_density(p, lambda1.max(1.0))
 }
 
 /// The stretch w > `below` at which the increasing function `t` changes sign (t(below) < 0),
@@ -239,7 +309,8 @@ mod tests {
             let g = p.shear_stress_modulus();
             let w = natural_width(|l| tensions(&p, l, 1.3).0, 0.7).unwrap();
             assert!(tensions(&p, w, 1.3).0.abs() < 1e-10 * g, "{law:?}");
-            assert!((tensions(&p, w, 1.3).1 - a2).abs() < 1e-12 * a2);
+            // per unit of the smeared width λ1 = 0.7: the natural width's tension × w/λ1
+            assert!((tensions(&p, w, 1.3).1 * w / 0.7 - a2).abs() < 1e-12 * a2);
             // continuous across the taut/wrinkled boundary λ1 = w
             let below = relaxed_tensions(&p, w * (1.0 - 1e-7), 1.3);
             let above = relaxed_tensions(&p, w * (1.0 + 1e-7), 1.3);

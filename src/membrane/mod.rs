@@ -15,6 +15,10 @@
 //!   spontaneous curvature, `capsule.bending`), exact gradient of its discrete energy.
 //! - [`contact`]: the short-range wall repulsion standing in for lubrication films thinner
 //!   than the mesh (`capsule.wall_contact`).
+//! - [`forces`]: the force terms (elastic, bending, wall contact), each with its energy, and
+//!   their sum, the point forces the fluid receives.
+//! - [`folds`]: grid-scale folds of a compressed membrane, cut out.
+//! - [`dual`]: forward-mode differentiation over a point's stencil.
 //! - [`metrics`]: enclosed area/volume, centroid, extents, D_xy and θ, the area/volume
 //!   correction and the film thickness to the wall.
 //!
@@ -23,6 +27,9 @@
 pub mod bending;
 pub mod contact;
 pub mod curve;
+pub mod dual;
+pub mod folds;
+pub mod forces;
 pub mod laws;
 pub mod metrics;
 pub mod remesh;

@@ -1,8 +1,10 @@
 //! The structured Q2 mesh (SPEC §2) and its partition into x-slabs with contiguous dof ownership.
 
 pub mod partition;
+pub mod wall;
 
 pub use partition::DofLayout;
+pub use wall::WallProfile;
 
 /// A structured mesh of 9-node quadrilaterals: `nex` elements along x, `ney` across.
 ///

@@ -1,7 +1,8 @@
 //! Field, time-series and summary output (rank 0 only; no MPI in here).
 //!
 //! - [`FieldWriter`]: `fields.h5` + `fields.xdmf` (ParaView), one snapshot per call.
-//! - [`SeriesWriter`]: `series.csv`, one flushed row per call.
+//! - [`SeriesWriter`]: `series.csv`, one flushed row per call; [`SeriesRow`] its columns.
+//! - [`Summary`]: the keys of `summary.json`.
 //! - [`write_json_atomic`]: `summary.json`, written atomically, finite numbers only.
 //! - [`write_checkpoint`] / [`read_checkpoint`]: an HDF5 restart point (JSON metadata plus named
 //!   f64 arrays), written atomically.
@@ -11,13 +12,15 @@
 
 pub mod checkpoint;
 pub mod fields;
+pub mod row;
 pub mod series;
 pub mod summary;
 
 pub use checkpoint::{read_checkpoint, write_checkpoint, Checkpoint};
 pub use fields::{FieldMesh, FieldWriter, Polyline};
+pub use row::SeriesRow;
 pub use series::SeriesWriter;
-pub use summary::write_json_atomic;
+pub use summary::{write_json_atomic, Summary};
 
 use std::fmt;
 use std::path::{Path, PathBuf};

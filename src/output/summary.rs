@@ -5,6 +5,7 @@ use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use super::{Context, OutputError};
@@ -15,8 +16,9 @@ use super::{Context, OutputError};
 /// `serde_json::Value` cannot hold NaN/inf: `Value::from(f64::NAN)` and `json!(f64::NAN)` are
 /// already `null`. A `null` is therefore indistinguishable from a lost non-finite number and is
 /// refused too; leave a key out instead of writing `null`.
-fn find_non_finite(v: &Value, key: &mut String) -> Option<(String, &'static str)> {
+fn find_non_finite(v: &Value, key: &mut String, nullable: &[&str]) -> Option<(String, &'static str)> {
     match v {
+        Value::Null if nullable.contains(&key.as_str()) => None,
         Value::Null => Some((key.clone(), "null (a NaN/inf converted by serde_json, or an explicit null)")),
         Value::Number(n) => match n.as_f64() {
             Some(f) if f.is_finite() => None,
@@ -27,7 +29,7 @@ fn find_non_finite(v: &Value, key: &mut String) -> Option<(String, &'static str)
             for (i, x) in a.iter().enumerate() {
                 let len = key.len();
                 key.push_str(&format!("[{i}]"));
-                if let Some(r) = find_non_finite(x, key) {
+                if let Some(r) = find_non_finite(x, key, nullable) {
                     return Some(r);
                 }
                 key.truncate(len);
@@ -41,7 +43,7 @@ fn find_non_finite(v: &Value, key: &mut String) -> Option<(String, &'static str)
                     key.push('.');
                 }
                 key.push_str(k);
-                if let Some(r) = find_non_finite(x, key) {
+                if let Some(r) = find_non_finite(x, key, nullable) {
                     return Some(r);
                 }
                 key.truncate(len);
@@ -64,8 +66,14 @@ pub fn finite(key: &str, v: f64) -> Result<Value, OutputError> {
 /// Refuses (Err naming the key) any number that is not finite and any `null` (which is what
 /// serde_json makes of NaN/inf); nothing is written then and an existing file is left as it was.
 pub fn write_json_atomic(path: &Path, value: &Value) -> Result<(), OutputError> {
+    write_json_atomic_with_nulls(path, value, &[])
+}
+
+/// [`write_json_atomic`], accepting `null` at the top-level keys in `nullable` (values that
+/// are undefined by definition, like the mobility factor of the shear box).
+pub fn write_json_atomic_with_nulls(path: &Path, value: &Value, nullable: &[&str]) -> Result<(), OutputError> {
     let mut key = String::new();
-    if let Some((k, what)) = find_non_finite(value, &mut key) {
+    if let Some((k, what)) = find_non_finite(value, &mut key, nullable) {
         let k = if k.is_empty() { "<root>".to_string() } else { k };
         return Err(OutputError::at(path, format!("key '{k}' is {what}; nothing written")));
     }
@@ -100,6 +108,177 @@ pub fn write_json_atomic(path: &Path, value: &Value) -> Result<(), OutputError> 
         return Err(OutputError::at(path, e));
     }
     Ok(())
+}
+
+/// The keys of `summary.json` (SPEC §5), in file order. Keys a run does not compute are left
+/// out (`None`), except [`Summary::mobility_f`], which is `null` where f is undefined.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Summary {
+    /// Scene name.
+    pub scene: String,
+    /// MPI ranks of the run.
+    pub ranks: usize,
+    /// Global degrees of freedom and those owned by each rank.
+    pub ndofs: usize,
+    pub ndofs_per_rank: Vec<usize>,
+    pub nex: usize,
+    pub ney: usize,
+    pub re: f64,
+    /// V̄ (m/s), or the shear rate k (1/s) of the shear box.
+    pub mean_speed: f64,
+    /// The `[numerics]` knobs the run used.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub numerics: Option<serde_json::Value>,
+    /// Single-phase steady ΔPc (Pa) on this mesh.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dp_c: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub u_centerline_throat: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub steady_newton_its: Option<i32>,
+    /// Relative errors against the exact solution (straight channel and pipe, linear shear).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error_u_l2: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error_u_h1: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error_p_l2: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error_u_max: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error_p_max: Option<f64>,
+    /// The fluid's initial state of a transient run: "rest" or "steady".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start: Option<String>,
+    /// Time (s) after which ΔP counts for ΔPmax: 0 for a steady start; from rest, when the
+    /// single-phase start-up at the same Δt is within `numerics.startup_tolerance` of ΔPc.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t_startup: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dt_stability_estimate: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t0_over_gs_h: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t0: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub laplace_jump: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub volume_correction: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub membrane_update: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub membrane_points_initial: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tension_field: Option<bool>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bending_modulus: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bending_jump: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wall_contact: Option<f64>,
+    /// Time steps taken and the time reached.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub steps: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t_final: Option<f64>,
+    /// "t_end" or "capsule reached the outlet".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ended: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pressure_jump: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spurious_speed_max: Option<f64>,
+    /// Largest ΔP after the start-up (Pa), its time and its ratio to ΔPc.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dp_max: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t_dp_max: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dp_max_over_dpc: Option<f64>,
+    /// f = ΔPc/ΔPmax; null where ΔPc is undefined (shear box).
+    pub mobility_f: Option<f64>,
+    /// Mean of the measured outlet pressure over the run (Pa).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub p_out_mean: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dt_largest_stable: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dt_min_used: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub u_cg_max: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub u_cg_throat: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub h_min: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub volume_change_max: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub volume_change_final: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub d_xy_final: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub theta_final: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub x_cg_final: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub l_x: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub l_r: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub x_front: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub x_rear: Option<f64>,
+    /// Straight channel / capillary only: the capsule speed and the largest relative change
+    /// of L_x, L_r and the speed over the last 10% of the run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub u_cg_final: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub steady_change: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t1_max: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t1_oscillation_max: Option<f64>,
+    /// Grid-scale folds cut out of the membrane over the run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub folds_repaired: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub membrane_points_final: Option<usize>,
+    pub converged: bool,
+    /// The solver failure that ended the run, if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failure: Option<String>,
+    /// A failed run: the time of the failed attempt, whose state is the last field snapshot.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failed_state_t: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub jacobian_assemblies: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub residual_assemblies: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub setup_s: Option<f64>,
+    /// Per-step cost by phase (s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fluid_s_per_step: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coupling_s_per_step: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub membrane_s_per_step: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub output_s_per_step: Option<f64>,
+    /// Wall time of the whole run (s).
+    pub wall_s: f64,
+}
+
+impl Summary {
+    /// The keys that may be `null`.
+    pub const NULLABLE: &'static [&'static str] = &["mobility_f"];
+
+    /// Write `summary.json` atomically.
+    pub fn write(&self, path: &Path) -> Result<(), OutputError> {
+        let v = serde_json::to_value(self).at(path)?;
+        write_json_atomic_with_nulls(path, &v, Self::NULLABLE)
+    }
 }
 
 #[cfg(test)]

@@ -229,8 +229,9 @@ pub fn study(petsc: &Petsc, geometry: Geometry, levels: usize) -> Result<Vec<Lev
         let inlet = (0..ney).map(|ey| NaturalEdge { ex: 0, ey, edge: Edge::Left }).collect();
         let bc = BoundaryConditions {
             dirichlet,
-            natural,
+            natural: natural.clone(),
             traction: Traction::Prescribed(Box::new(move |x, n| ms.traction(x, n))),
+            outlet: natural.clone(),
             inlet,
         };
         let layout = DofLayout::new(&mesh, petsc.size(), petsc.rank());

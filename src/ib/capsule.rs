@@ -1,0 +1,324 @@
+//! The immersed capsule: its membrane, the force terms, and the membrane stages of a time
+//! step (section 4.6 c–d): advection in the frozen velocity field, the optional semi-implicit
+//! correction, remeshing, fold repair and the area/volume correction, in that order.
+
+use super::{coupling, Locator};
+use crate::error::{Error, Result};
+use crate::flow::FlowSolver;
+use crate::membrane::folds::{first_crossing, repair_folds};
+use crate::membrane::forces::MembraneForces;
+use crate::membrane::metrics::{conserve_volume, conserve_volume_weighted, metrics, Measure, Metrics};
+use crate::membrane::remesh::{remesh, RemeshReport};
+use crate::membrane::stiffness::{grid_mobility, stiffness};
+use crate::membrane::{Membrane, Topology};
+use crate::mesh::StructuredMesh;
+use crate::petsc::{Ksp, Matrix, Vector};
+use mpi::topology::SimpleCommunicator;
+
+/// The numerical knobs of the membrane stages (`[numerics]` of the case file).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MembraneNumerics {
+    /// Remeshing: split segments longer than this fraction of the local element size.
+    pub split_fraction: f64,
+    /// ... and merge those shorter than this fraction of the split length.
+    pub merge_fraction: f64,
+    /// Widest fold (in segments between the crossing pair) that is cut out.
+    pub max_fold: usize,
+    /// The factor c of the explicit-coupling estimate Δt ≲ c μ Δs / stiffness.
+    pub stability_factor: f64,
+}
+
+impl Default for MembraneNumerics {
+    fn default() -> Self {
+        MembraneNumerics { split_fraction: 0.5, merge_fraction: 0.2, max_fold: 4, stability_factor: 4.0 }
+    }
+}
+
+/// What the membrane stages of one step did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct MembraneReport {
+    /// Normal shift applied by the area/volume correction (m).
+    pub volume_shift: f64,
+    pub remesh: RemeshReport,
+    /// Grid-scale folds cut out.
+    pub folds: usize,
+}
+
+/// The capsule: its membrane, force terms, and the policy of the membrane stages.
+pub struct CapsuleStage {
+    pub membrane: Membrane,
+    pub forces: MembraneForces,
+    pub measure: Measure,
+    /// Enclosed area or volume at t = 0, the target of the correction.
+    pub target: f64,
+    pub volume_correction: bool,
+    pub numerics: MembraneNumerics,
+    /// Semi-implicit membrane update (see [`crate::membrane::stiffness`]); false (default):
+    /// the thesis's explicit update, stable below [`CapsuleStage::stability_limit`].
+    pub semi_implicit: bool,
+    /// Newton iterations of the semi-implicit update (1: linearly implicit).
+    pub membrane_iterations: usize,
+}
+
+impl CapsuleStage {
+    pub fn new(membrane: Membrane, forces: MembraneForces, volume_correction: bool) -> CapsuleStage {
+        let measure = forces.elastic.measure;
+        let target = metrics(&membrane, measure).area_or_volume;
+        CapsuleStage {
+            membrane,
+            forces,
+            measure,
+            target,
+            volume_correction,
+            numerics: MembraneNumerics::default(),
+            semi_implicit: false,
+            membrane_iterations: 1,
+        }
+    }
+
+    /// Whether the membrane carries any stress (a zero-stiffness tracer does not).
+    pub fn is_stiff(&self) -> bool {
+        self.forces.elastic.law.shear_modulus > 0.0
+    }
+
+    /// (T1, T2) per segment (Pa), see [`crate::membrane::forces::Elastic::tensions`].
+    pub fn t1_t2(&self) -> Vec<(f64, f64)> {
+        self.forces.elastic.tensions(&self.membrane)
+    }
+
+    /// T1 per segment (Pa).
+    pub fn t1(&self) -> Vec<f64> {
+        self.t1_t2().iter().map(|t| t.0).collect()
+    }
+
+    /// T2 per segment (Pa; zero in planar scenes).
+    pub fn t2(&self) -> Vec<f64> {
+        self.t1_t2().iter().map(|t| t.1).collect()
+    }
+
+    /// The point forces G = ∂W/∂X of every term (eq. 4-8 / 4-15, bending, wall contact).
+    pub fn point_forces(&self) -> Vec<[f64; 2]> {
+        self.forces.forces(&self.membrane)
+    }
+
+    pub fn metrics(&self) -> Metrics {
+        metrics(&self.membrane, self.measure)
+    }
+
+    /// Explicit-coupling limit of Δt for the current membrane (s): the membrane is advanced
+    /// explicitly, so a step must stay below the relaxation time of its shortest segment,
+    /// Δt ≲ c μ Δs_min / Σ stiffness, the sum of the terms' stiffness scales (elastic
+    /// K + T_max h, bending 4 k_b/Δs_min², the wall repulsion where it acts) and c
+    /// `numerics.stability_factor` (4, calibrated on the coarse channel and capillary runs).
+    pub fn stability_limit(&self, viscosity: f64) -> f64 {
+        let ds = self.membrane.lengths().into_iter().fold(f64::INFINITY, f64::min);
+        let stiff = self.forces.stiffness_scale(&self.membrane);
+        if !(stiff > 0.0) {
+            return f64::MAX;
+        }
+        self.numerics.stability_factor * viscosity * ds / stiff
+    }
+
+    /// RK4 in the frozen velocity field of `solver.x` (eq. 3-22); open-curve end points stay on
+    /// the symmetry line. `locs0` are the locations of the current points (found once per step
+    /// for the coupling force and reused for the first stage).
+    pub fn advect(
+        &mut self,
+        comm: &SimpleCommunicator,
+        locator: &Locator,
+        solver: &mut FlowSolver,
+        dt: f64,
+        locs0: &[super::Location],
+    ) -> Result<()> {
+        let x0 = self.membrane.points.clone();
+        let field = solver.snes.problem_mut().local_field(&solver.x)?;
+        let problem = solver.problem();
+        let k1 = coupling::velocities(comm, problem, &field, locs0)?;
+        let vel = |pts: &[[f64; 2]]| -> Result<Vec<[f64; 2]>> {
+            let locs = coupling::locate_all(locator, pts)?;
+            coupling::velocities(comm, problem, &field, &locs)
+        };
+        let shifted = |k: &[[f64; 2]], a: f64| -> Vec<[f64; 2]> {
+            x0.iter().zip(k).map(|(p, v)| [p[0] + a * v[0], p[1] + a * v[1]]).collect()
+        };
+        let k2 = vel(&shifted(&k1, 0.5 * dt))?;
+        let k3 = vel(&shifted(&k2, 0.5 * dt))?;
+        let k4 = vel(&shifted(&k3, dt))?;
+        for (k, p) in self.membrane.points.iter_mut().enumerate() {
+            for c in 0..2 {
+                p[c] = x0[k][c] + dt / 6.0 * (k1[k][c] + 2.0 * k2[k][c] + 2.0 * k3[k][c] + k4[k][c]);
+            }
+            if !p[0].is_finite() || !p[1].is_finite() {
+                return Err(Error::Solve(format!("membrane point {k} is not finite after advection")));
+            }
+        }
+        if self.membrane.topology == Topology::OpenHalf {
+            let n = self.membrane.n_points();
+            self.membrane.points[0][1] = 0.0;
+            self.membrane.points[n - 1][1] = 0.0;
+        }
+        Ok(())
+    }
+
+    /// The membrane stages after the fluid step: advection, the semi-implicit correction
+    /// (stiff capsules with `time.membrane_update = "semi-implicit"`), remeshing, fold repair,
+    /// and last the area/volume correction, so that merges and cuts do not change the area
+    /// after it was corrected. `g_old` = G(X_k), the forces the fluid step used.
+    pub fn after_fluid_step(
+        &mut self,
+        comm: &SimpleCommunicator,
+        mesh: &StructuredMesh,
+        locator: &Locator,
+        solver: &mut FlowSolver,
+        dt: f64,
+        viscosity: f64,
+        (locs, g_old): (&[super::Location], &[[f64; 2]]),
+    ) -> Result<MembraneReport> {
+        self.advect(comm, locator, solver, dt, locs)?;
+        if self.semi_implicit && self.is_stiff() {
+            self.semi_implicit_update(dt, viscosity, g_old)?;
+        }
+        let remesh = self.remesh(mesh, locator);
+        let folds = self.repair_folds()?;
+        let volume_shift = self.correct();
+        Ok(MembraneReport { volume_shift, remesh, folds })
+    }
+
+    /// The residual X − X* + Δt M (G(X) − G(X_k)) of the implicit membrane equation, zero in
+    /// the pinned components (y of an open membrane's end points).
+    fn implicit_residual(&self, x_star: &[[f64; 2]], mob: &[f64], dt: f64, g_old: &[[f64; 2]]) -> Vec<f64> {
+        let g = self.point_forces();
+        let mut residual = vec![0.0; 2 * x_star.len()];
+        for (p, x) in self.membrane.points.iter().enumerate() {
+            for c in 0..2 {
+                if !self.pinned(p, c) {
+                    residual[2 * p + c] = x[c] - x_star[p][c] + dt * mob[p] * (g[p][c] - g_old[p][c]);
+                }
+            }
+        }
+        residual
+    }
+
+    fn pinned(&self, p: usize, c: usize) -> bool {
+        let n = self.membrane.n_points();
+        self.membrane.topology == Topology::OpenHalf && c == 1 && (p == 0 || p + 1 == n)
+    }
+
+    /// The semi-implicit correction after advection (see [`crate::membrane::stiffness`]):
+    /// X = X* + Δt M [f(X) − f(X_k)] for the advected points X*, by Newton from X*:
+    /// (I + Δt M K(X)) δ = −[X − X* + Δt M (G(X) − G(X_k))], X += δ, at most
+    /// `membrane_iterations` times (1: the linearly implicit update) or until the residual has
+    /// dropped by 1e-8. M is taken at X*.
+    pub fn semi_implicit_update(&mut self, dt: f64, viscosity: f64, g_old: &[[f64; 2]]) -> Result<()> {
+        debug_assert_eq!(g_old.len(), self.membrane.n_points());
+        let x_star = self.membrane.points.clone();
+        let mob = grid_mobility(&self.membrane, self.measure, viscosity);
+        let mut first_norm = None;
+        for _ in 0..self.membrane_iterations.max(1) {
+            let residual = self.implicit_residual(&x_star, &mob, dt, g_old);
+            let norm = residual.iter().map(|r| r * r).sum::<f64>().sqrt();
+            match first_norm {
+                None => first_norm = Some(norm),
+                Some(r0) if norm <= 1e-8 * r0 => break,
+                _ => {}
+            }
+            let delta = self.solve_membrane_system(&mob, dt, &residual)?;
+            for (p, x) in self.membrane.points.iter_mut().enumerate() {
+                x[0] += delta[2 * p];
+                x[1] += delta[2 * p + 1];
+            }
+            if self.membrane.points.iter().any(|x| !x[0].is_finite() || !x[1].is_finite()) {
+                return Err(Error::Solve("membrane point not finite after the semi-implicit update".into()));
+            }
+        }
+        Ok(())
+    }
+
+    /// δ of (I + Δt M K) δ = −r: the 2n × 2n block-banded system (tridiagonal; pentadiagonal
+    /// with bending), the same on every rank, solved there with PETSc (LU, options prefix
+    /// `membrane_`); pinned rows are identity rows.
+    fn solve_membrane_system(&self, mob: &[f64], dt: f64, residual: &[f64]) -> Result<Vec<f64>> {
+        let n = self.membrane.n_points();
+        let reach = self.forces.reach();
+        let self_comm = SimpleCommunicator::self_comm();
+        let k = stiffness(&self.membrane, reach, |m| self.forces.forces(m));
+        let nnz = vec![2 * (2 * reach as i32 + 1); 2 * n];
+        let mut a = Matrix::new_aij(&self_comm, 2 * n, &nnz, &vec![0; 2 * n])?;
+        for b in &k {
+            for r in (0..2).filter(|&r| !self.pinned(b.row, r)) {
+                let row = [(2 * b.row + r) as i32];
+                let cols = [(2 * b.col) as i32, (2 * b.col + 1) as i32];
+                let mut v = [dt * mob[b.row] * b.block[r][0], dt * mob[b.row] * b.block[r][1]];
+                if b.row == b.col {
+                    v[r] += 1.0;
+                }
+                a.add_values(&row, &cols, &v)?;
+            }
+        }
+        for p in [0, n - 1] {
+            if self.pinned(p, 1) {
+                a.add_values(&[(2 * p + 1) as i32], &[(2 * p + 1) as i32], &[1.0])?;
+            }
+        }
+        a.assemble()?;
+        let mut rhs = Vector::new_mpi(&self_comm, 2 * n)?;
+        rhs.write(|r| {
+            for (ri, res) in r.iter_mut().zip(residual) {
+                *ri = -res;
+            }
+        })?;
+        let mut delta = rhs.duplicate()?;
+        let mut ksp = Ksp::new(&self_comm)?;
+        ksp.configure_direct_lu("membrane_")?;
+        ksp.set_operators(&a)?;
+        ksp.solve(&rhs, &mut delta)?;
+        Ok(delta.read(|d| d.to_vec())?)
+    }
+
+    /// Cut grid-scale folds out of the membrane ([`crate::membrane::folds::repair_folds`],
+    /// `numerics.max_fold`); a wider loop is a solver failure.
+    pub fn repair_folds(&mut self) -> Result<usize> {
+        repair_folds(&mut self.membrane, self.numerics.max_fold, first_crossing).map_err(|u| {
+            Error::Solve(format!(
+                "the membrane crosses itself: segments {} and {} near ({:.6e}, {:.6e}) m",
+                u.i, u.j, u.at[0], u.at[1]
+            ))
+        })
+    }
+
+    /// Normal shift restoring the enclosed area/volume, uniform, or faded out where the
+    /// membrane is within the wall repulsion's range; returns the shift (m).
+    pub fn correct(&mut self) -> f64 {
+        if !self.volume_correction {
+            return 0.0;
+        }
+        match &self.forces.contact {
+            None => conserve_volume(&mut self.membrane, self.target, self.measure),
+            Some(c) => {
+                let w = c.correction_weights(&self.membrane);
+                conserve_volume_weighted(&mut self.membrane, self.target, self.measure, &w)
+            }
+        }
+    }
+
+    /// Split and merge segments against the local element size of `mesh` measured along the
+    /// membrane: for an element of axial and radial extents Δx, Δy and a segment of unit
+    /// tangent t, the chord of the element in direction t is
+    /// ℓ(t) = 1 / √((t_x/Δx)² + (t_y/Δy)²), so a segment running along a stretched element is
+    /// resolved against the element's long side, one crossing it against the short side.
+    pub fn remesh(&mut self, mesh: &StructuredMesh, locator: &Locator) -> RemeshReport {
+        let split = self.numerics.split_fraction;
+        let size = |x: [f64; 2], t: [f64; 2]| -> f64 {
+            match locator.locate(x) {
+                Some(l) => {
+                    let c = mesh.element_coords(l.ex, l.ey);
+                    let dx = (c[2][0] - c[0][0]).abs();
+                    let dy = (c[6][1] - c[0][1]).abs().min((c[8][1] - c[2][1]).abs());
+                    split / ((t[0] / dx).powi(2) + (t[1] / dy).powi(2)).sqrt()
+                }
+                None => f64::INFINITY,
+            }
+        };
+        remesh(&mut self.membrane, size, self.numerics.merge_fraction)
+    }
+}

@@ -1,0 +1,125 @@
+//! Grid-scale folds: a compressed membrane without bending stiffness can zig-zag until two
+//! segments a few points apart cross. Such a fold is cut out; a larger loop is a failure.
+
+use super::curve::{Membrane, Topology};
+
+/// The first pair of non-adjacent intersecting segments (i < j, smallest i then smallest j),
+/// if any. Segments (0, n − 1) of a closed curve are adjacent.
+pub fn first_crossing(m: &Membrane) -> Option<(usize, usize)> {
+    let n = m.n_segments();
+    let seg: Vec<([f64; 2], [f64; 2])> = (0..n)
+        .map(|e| {
+            let (a, b) = m.segment(e);
+            (m.points[a], m.points[b])
+        })
+        .collect();
+    for i in 0..n {
+        let (a, b) = seg[i];
+        let (xmin, xmax) = (a[0].min(b[0]), a[0].max(b[0]));
+        for (j, &(c, d)) in seg.iter().enumerate().skip(i + 2) {
+            if m.topology == Topology::Closed && i == 0 && j == n - 1 {
+                continue;
+            }
+            if c[0].max(d[0]) < xmin || c[0].min(d[0]) > xmax {
+                continue;
+            }
+            if segments_cross(a, b, c, d) {
+                return Some((i, j));
+            }
+        }
+    }
+    None
+}
+
+/// Whether segments ab and cd cross at an interior point of both.
+pub fn segments_cross(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> bool {
+    let o = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]);
+    let (d1, d2, d3, d4) = (o(c, d, a), o(c, d, b), o(a, b, c), o(a, b, d));
+    d1 * d2 < 0.0 && d3 * d4 < 0.0
+}
+
+/// A crossing the repair cannot cut: segments i and j near `at`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Unrepairable {
+    pub i: usize,
+    pub j: usize,
+    pub at: [f64; 2],
+}
+
+/// Cut every grid-scale fold (crossing segments i < j at most `max_fold` apart) out of `m`:
+/// the points of the loop are removed and segments i..=j become one segment from point i to
+/// the end point of segment j. Its reference length is chosen so that its stretch is the mean
+/// stretch of the two segments next to the loop, λ = (λ_{i−1} + λ_{j+1})/2 (the tension is
+/// continuous across the cut; the chord against the loop's summed reference length would be a
+/// compression spike), and its reference radius is the reference-length-weighted mean over the
+/// loop. Returns the number of cuts; a wider loop, one at an open end, or a membrane left with
+/// fewer than 8 points is [`Unrepairable`].
+pub fn repair_folds(
+    m: &mut Membrane,
+    max_fold: usize,
+    crossing: impl Fn(&Membrane) -> Option<(usize, usize)>,
+) -> Result<usize, Unrepairable> {
+    let mut cut = 0;
+    while let Some((i, j)) = crossing(m) {
+        let open_end = m.topology == Topology::OpenHalf && (i == 0 && j + 1 >= m.n_segments());
+        if j - i > max_fold || open_end || m.n_points() - (j - i) < 8 || cut >= 100 {
+            return Err(Unrepairable { i, j, at: m.points[m.segment(i).0] });
+        }
+        let stretch = neighbour_stretch(m, i, j);
+        let lref: f64 = m.ref_length[i..=j].iter().sum();
+        let rref: f64 = m.ref_length[i..=j].iter().zip(&m.ref_radius[i..=j]).map(|(l, r)| l * r).sum::<f64>() / lref;
+        m.points.drain(i + 1..=j);
+        let chord = m.length(i);
+        let new_ref = if stretch > 0.0 && chord > 0.0 { chord / stretch } else { lref };
+        m.ref_length.splice(i..=j, [new_ref]);
+        m.ref_radius.splice(i..=j, [rref]);
+        cut += 1;
+    }
+    Ok(cut)
+}
+
+/// Mean stretch λ1 of the segments just before i and just after j (those that exist).
+fn neighbour_stretch(m: &Membrane, i: usize, j: usize) -> f64 {
+    let ns = m.n_segments();
+    let closed = m.topology == Topology::Closed;
+    let before = if i > 0 { Some(i - 1) } else if closed { Some(ns - 1) } else { None };
+    let after = if j + 1 < ns { Some(j + 1) } else if closed { Some(0) } else { None };
+    let l: Vec<f64> = [before, after].into_iter().flatten().map(|e| m.length(e) / m.ref_length[e]).collect();
+    if l.is_empty() {
+        0.0
+    } else {
+        l.iter().sum::<f64>() / l.len() as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_zig_zag_fold_is_cut_with_continuous_stretch() {
+        // a stretched closed circle (λ = 1.1) with a grid-scale fold: points 5 and 6 swapped,
+        // so the chords 4–6 and 5–7 cross
+        let mut m = Membrane::circle(Topology::Closed, [0.0, 0.0], 1.0, 0.1, 40);
+        m.points.swap(5, 6);
+        let n0 = m.n_points();
+        let crossing = first_crossing(&m).expect("the fold crosses");
+        assert!(crossing.1 - crossing.0 <= 4);
+        let cuts = repair_folds(&mut m, 4, first_crossing).unwrap();
+        assert_eq!(cuts, 1);
+        assert!(m.n_points() < n0 && first_crossing(&m).is_none());
+        // every segment keeps the stretch of the circle: no compression spike at the cut
+        for l in m.stretch() {
+            assert!((l - 1.1).abs() < 0.05, "stretch {l}");
+        }
+    }
+
+    #[test]
+    fn a_wide_loop_is_not_repairable() {
+        let mut m = Membrane::circle(Topology::Closed, [0.0, 0.0], 1.0, 0.0, 40);
+        // point 10 (at the top) pulled out past the far side: its segments cross the circle
+        m.points[10] = [-1.1, 0.05];
+        let err = repair_folds(&mut m, 4, first_crossing).unwrap_err();
+        assert!(err.j - err.i > 4);
+    }
+}
