@@ -92,6 +92,9 @@ const FUNCTIONS: &[&str] = &[
     "SNESGetIterationNumber",
     "SNESGetLinearSolveIterations",
     "SNESGetFunctionNorm",
+    "PetscLogStageRegister",
+    "PetscLogStagePush",
+    "PetscLogStagePop",
 ];
 
 const TYPES: &[&str] = &["PetscErrorType", "MatInfo", "MatInfoType", "MatOption", "NormType"];

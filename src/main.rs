@@ -28,6 +28,9 @@ enum Command {
         /// Override a case key: --set mesh.nex=486 (dotted TOML path); --set capsule=none.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// The MPI ranks the case is meant for (default: those of `mpirun`, else 1).
+        #[arg(long)]
+        ranks: Option<usize>,
     },
     /// Verification studies.
     Verify {
@@ -110,7 +113,7 @@ fn main() {
     let code = match cli.command {
         None => cmd_run(RunArgs { case: None, out: None, set: Vec::new(), restart: None, petsc: Vec::new() }),
         Some(Command::Run(a)) => cmd_run(a),
-        Some(Command::Check { case, set }) => cmd_check(&case, &set),
+        Some(Command::Check { case, set, ranks }) => cmd_check(&case, &set, ranks),
         Some(Command::Verify { what: Verify::Mms { geometry, levels, json, petsc } }) => {
             cmd_mms(geometry, levels, json, &petsc)
         }
@@ -207,8 +210,10 @@ fn cmd_run(a: RunArgs) -> i32 {
     })
 }
 
-fn cmd_check(path: &Path, set: &[String]) -> i32 {
-    match case::load(path, set) {
+fn cmd_check(path: &Path, set: &[String], ranks: Option<usize>) -> i32 {
+    let launched = std::env::var("OMPI_COMM_WORLD_SIZE").ok().and_then(|n| n.parse().ok());
+    let ranks = ranks.or(launched).unwrap_or(1);
+    match case::load(path, set).and_then(|c| case::check_ranks(&c, ranks).map(|_| c)) {
         Ok(c) => {
             print!("{}", describe(&c));
             0

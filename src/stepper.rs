@@ -69,6 +69,15 @@ pub struct TimeControl {
     pub dt_min: f64,
     /// Fluid viscosity μ (Pa s), for the explicit-coupling limit.
     pub viscosity: f64,
+    /// Error-controlled Δt (`time.tolerance`); None: Δt fixed or cut for stability only.
+    pub error: Option<crate::case::ErrorControl>,
+}
+
+impl TimeControl {
+    /// The largest Δt of the run: `time.dt_max` with error control, else the nominal Δt.
+    pub fn dt_largest(&self) -> f64 {
+        self.error.map_or(self.dt, |e| e.dt_max)
+    }
 }
 
 /// Where the run stands: last finished step, its time, the current Δt, the good steps since
@@ -88,12 +97,23 @@ pub struct Clock {
     pub dt_min_used: f64,
     #[serde(default)]
     pub limit_at_failure: f64,
+    /// The monitored quantity (ΔP/ΔPc, or D_xy in the shear box) at the last two steps,
+    /// (t, value) each, for the error estimate; `monitored` of them are set.
+    #[serde(default)]
+    pub monitor: [[f64; 2]; 2],
+    #[serde(default)]
+    pub monitored: usize,
 }
 
 impl Clock {
+    /// The clock of a fresh run of `ctl`: Δt = time.dt, capped by the run's largest Δt.
+    pub fn start_for(ctl: &TimeControl) -> Clock {
+        Clock { ceiling: ctl.dt_largest(), ..Clock::start(ctl.dt) }
+    }
+
     /// The clock of a fresh run with nominal step `dt`.
     pub fn start(dt: f64) -> Clock {
-        Clock { step: 0, t: 0.0, dt, good: 0, ceiling: dt, dt_min_used: dt, limit_at_failure: 0.0 }
+        Clock { step: 0, t: 0.0, dt, good: 0, ceiling: dt, dt_min_used: dt, limit_at_failure: 0.0, monitor: [[0.0; 2]; 2], monitored: 0 }
     }
 }
 
@@ -142,18 +162,54 @@ fn next_step(ctl: &TimeControl, clock: &Clock, limit: f64) -> (f64, f64) {
 /// Adaptive runs after a good step: lift the ceiling once the explicit-coupling limit is
 /// twice its value at the last failure, and double Δt after `regrow_after` good steps.
 fn after_good_step(comm: &SimpleCommunicator, ctl: &TimeControl, clock: &mut Clock, limit: f64) {
-    if clock.ceiling < ctl.dt && limit >= 2.0 * clock.limit_at_failure {
+    let largest = ctl.dt_largest();
+    if clock.ceiling < largest && limit >= 2.0 * clock.limit_at_failure {
         if comm.rank() == 0 {
             eprintln!(
-                "adaptive Δt: t = {:.4e} s: the explicit-coupling limit {limit:.3e} s is twice its value at the last failure; Δt may grow back to {:.3e} s",
-                clock.t, ctl.dt
+                "adaptive Δt: t = {:.4e} s: the explicit-coupling limit {limit:.3e} s is twice its value at the last failure; Δt may grow back to {largest:.3e} s",
+                clock.t
             );
         }
-        clock.ceiling = ctl.dt;
+        clock.ceiling = largest;
     }
-    if clock.good >= ctl.regrow_after && clock.dt < clock.ceiling {
+    if ctl.error.is_none() && clock.good >= ctl.regrow_after && clock.dt < clock.ceiling {
         clock.dt = (2.0 * clock.dt).min(clock.ceiling);
         clock.good = 0;
+    }
+}
+
+/// The local error of backward Euler over the step from t_n to t_{n+1} = t_n + h, estimated
+/// from the linear-extrapolation predictor (eq. 4-16) of the monitored value r:
+/// r_pred = r_n + (h/h_prev)(r_n − r_{n−1}) errs by (r''/2) h (h + h_prev), backward Euler by
+/// (r''/2) h², so LTE ≈ |r_{n+1} − r_pred| / (1 + h_prev/h). Points are (t, r).
+pub fn local_error(prev: [f64; 2], cur: [f64; 2], new: [f64; 2]) -> f64 {
+    let (h_prev, h) = (cur[0] - prev[0], new[0] - cur[0]);
+    if !(h_prev > 0.0 && h > 0.0) {
+        return 0.0;
+    }
+    let predicted = cur[1] + h / h_prev * (cur[1] - prev[1]);
+    (new[1] - predicted).abs() / (1.0 + h_prev / h)
+}
+
+/// Error control after an accepted step (Δt only doubles or halves, so the kept Jacobian is
+/// refactored only then): halve Δt when the local error exceeds τ or the membrane moved more
+/// than `max_displacement` element sizes; double it (up to the ceiling) when, for three steps
+/// running, the error stayed below τ/8 (doubling a first-order step quadruples it) and the
+/// displacement below half its limit.
+fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case::ErrorControl, clock: &mut Clock, point: [f64; 2], displacement: f64) {
+    let err = if clock.monitored >= 2 { local_error(clock.monitor[0], clock.monitor[1], point) } else { 0.0 };
+    clock.monitor = [clock.monitor[1], point];
+    clock.monitored = (clock.monitored + 1).min(2);
+    let dt_used = clock.dt;
+    if (err > ec.tolerance || displacement > ec.max_displacement) && 0.5 * clock.dt >= ctl.dt_min {
+        clock.dt *= 0.5;
+        clock.good = 0;
+    } else if err < ec.tolerance / 8.0 && displacement < 0.5 * ec.max_displacement && clock.good >= 3 {
+        clock.dt = (2.0 * clock.dt).min(clock.ceiling).min(ec.dt_max);
+        clock.good = 0;
+    }
+    if clock.dt != dt_used && comm.rank() == 0 {
+        eprintln!("error control: t = {:.4e} s: local error {err:.2e} (τ {:.1e}), displacement {displacement:.2} elements: Δt {dt_used:.3e} → {:.3e} s", clock.t, ec.tolerance, clock.dt);
     }
 }
 
@@ -174,7 +230,7 @@ pub fn run_transient(
     ctl: &TimeControl,
     mut clock: Clock,
     times: &mut PhaseTimes,
-    mut after_step: impl FnMut(&mut FlowSolver, Option<&CapsuleStage>, &StepRecord, &Clock) -> Result<()>,
+    mut after_step: impl FnMut(&mut FlowSolver, Option<&CapsuleStage>, &StepRecord, &Clock) -> Result<f64>,
 ) -> Ending {
     let locator = Locator::new(mesh);
     // one element short of the outlet plane
@@ -219,8 +275,14 @@ pub fn run_transient(
         times.steps += 1;
         let rec = StepRecord::new(step, t, dt, &rep, membrane);
         let t_out = Instant::now();
-        if let Err(e) = after_step(solver, capsule.as_deref(), &rec, &clock) {
-            return Ending { clock, failure: Some((at(e), dt)) };
+        let output_stage = crate::petsc::log::stage("capflow: output");
+        let monitored = match after_step(solver, capsule.as_deref(), &rec, &clock) {
+            Ok(v) => v,
+            Err(e) => return Ending { clock, failure: Some((at(e), dt)) },
+        };
+        drop(output_stage);
+        if let Some(ec) = &ctl.error {
+            control_error(comm, ctl, ec, &mut clock, [t, monitored], rec.membrane.displacement);
         }
         times.output_s += t_out.elapsed().as_secs_f64();
     }
@@ -302,6 +364,7 @@ fn advance(
     times: &mut PhaseTimes,
 ) -> Result<(StepReport, MembraneReport)> {
     let tc = Instant::now();
+    let coupling_stage = crate::petsc::log::stage("capflow: coupling");
     let mut locs = Vec::new();
     let mut g_old = Vec::new();
     if let Some(c) = capsule.as_deref() {
@@ -312,9 +375,14 @@ fn advance(
         }
     }
     times.coupling_s += tc.elapsed().as_secs_f64();
-    let rep = solver.step(dt)?;
+    drop(coupling_stage);
+    let rep = {
+        let _stage = crate::petsc::log::stage("capflow: fluid step");
+        solver.step(dt)?
+    };
     times.fluid_s += rep.wall_s;
     let Some(c) = capsule else { return Ok((rep, MembraneReport::default())) };
+    let _stage = crate::petsc::log::stage("capflow: membrane");
     let tm = Instant::now();
     let report = c.after_fluid_step(comm, mesh, locator, solver, dt, viscosity, (&locs, &g_old))?;
     times.membrane_s += tm.elapsed().as_secs_f64();

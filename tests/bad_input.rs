@@ -242,3 +242,15 @@ fn bending_out_of_range() {
     expect_exit(1, &["check", &case("straight_capillary_coarse.toml"), "--set", "capsule.bending=-1e-4"], 2, "allowed 0 (none) ..= 1");
     expect_exit(1, &["check", &case("straight_capillary_coarse.toml"), "--set", "capsule.bending=\"stiff\""], 2, "capsule.bending = \"stiff\": invalid type");
 }
+
+/// `check` rejects what `run` rejects: a capsule without `[time]`, fewer element columns than
+/// ranks, `[numerics]` knobs out of range.
+#[test]
+fn check_agrees_with_run() {
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time=none"], 2, "[time] is missing");
+    expect_exit(1, &["run", &case("constricted_channel_coarse.toml"), "--set", "time=none", "--out", &out_dir("no_time").display().to_string()], 2, "[time] is missing");
+    expect_exit(1, &["check", &case(CHANNEL), "--set", "mesh.nex=2", "--ranks", "3"], 2, "mesh.nex = 2: fewer element columns than MPI ranks (3)");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "numerics.split_fraction=0"], 2, "numerics.split_fraction = 0: allowed (0, 4]");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "numerics.max_fold=1"], 2, "numerics.max_fold = 1: allowed integers 2 to 64");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "numerics.regrow_afterr=3"], 2, "regrow_afterr");
+}

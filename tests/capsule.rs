@@ -78,6 +78,29 @@ fn constricted_channel_coarse() {
     assert_series_equal(&d3, &d2, 1e-6);
 }
 
+/// The impulsive start from rest does not decide ΔPmax: its ΔP ≈ ρ V̄ L/Δt (7.7 Pa against
+/// ΔPc ≈ 0.25 Pa here) falls before the single-phase start-up reference has decayed, and f of
+/// a run from rest equals that of the steady start within 0.5% (1.2e-4 measured). The measured
+/// outlet pressure is in the series and stays a small fraction of ΔP (the traction condition
+/// holds weakly).
+#[test]
+fn rest_and_steady_starts_give_the_same_mobility_factor() {
+    let (_, steady) = run_case("constricted_channel_coarse.toml", 1, "channel_steady_start", &["--set", "time.t_end=1.2"]);
+    let (d, rest) = run_case("constricted_channel_coarse.toml", 1, "channel_rest_start", &["--set", "time.t_end=1.2", "--set", "time.start=\"rest\""]);
+    let (f_rest, f_steady) = (num(&rest, "mobility_f"), num(&steady, "mobility_f"));
+    eprintln!("f rest {f_rest:.6}, steady {f_steady:.6}, start-up {:.4} s", num(&rest, "t_startup"));
+    assert!(rel(f_rest, f_steady) < 5e-3, "f from rest {f_rest} against the steady start {f_steady}");
+    assert!(num(&rest, "t_startup") > 0.0 && num(&steady, "t_startup") == 0.0);
+    let (h, rows) = series(&d);
+    let col = |n: &str| h.iter().position(|x| x == n).unwrap_or_else(|| panic!("no column {n}"));
+    // the impulsive start is in the series, far above the peak that f comes from
+    assert!(rows[0][col("dp")] > 5.0 * num(&rest, "dp_max"));
+    let dp_c = num(&rest, "dp_c");
+    let late = &rows[rows.len() / 2..];
+    assert!(late.iter().all(|r| r[col("p_out")].abs() < 0.05 * dp_c), "outlet pressure not small against ΔPc");
+    assert!(num(&rest, "p_out_mean").is_finite());
+}
+
 /// Shear flow, coarse: D_xy reaches a steady value, larger and less inclined at larger Γ;
 /// 2 ranks equal serial.
 #[test]
@@ -94,6 +117,9 @@ fn shear_flow_coarse() {
     eprintln!("Γ = 0.0125: D = {d_lo:.4}, θ = {t_lo:.4}; Γ = 0.125: D = {d_hi:.4}, θ = {t_hi:.4}; late spread {spread:.2e}");
     assert!(spread < 0.01 * d_lo, "D_xy not steady: spread {spread}");
     assert!(d_hi > d_lo && t_hi < t_lo);
+    // no pressure drop in the shear box: f is undefined, written as null
+    assert!(s1.get("mobility_f").is_some_and(|v| v.is_null()), "mobility_f: {:?}", s1.get("mobility_f"));
+    assert!(s1.get("steady_change").is_none(), "steady_change is for the straight channel and capillary");
     let (d2, _) = run_case("shear_flow_coarse.toml", 2, "shear_np2", &["--set", "time.t_end=0.02"]);
     let (d3, _) = run_case("shear_flow_coarse.toml", 1, "shear_np1_short", &["--set", "time.t_end=0.02"]);
     assert_series_equal(&d3, &d2, 1e-6);

@@ -121,6 +121,16 @@ pub struct Case {
     pub petsc_options: String,
     /// The `[numerics]` knobs, defaults filled in.
     pub numerics: Numerics,
+    /// Error-controlled Δt (`time.tolerance`), None for fixed or stability-only Δt.
+    pub error_control: Option<ErrorControl>,
+}
+
+/// Error-controlled Δt: see `time.tolerance`, `time.dt_max`, `time.max_displacement`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorControl {
+    pub tolerance: f64,
+    pub dt_max: f64,
+    pub max_displacement: f64,
 }
 
 /// The numerical knobs of `[numerics]` (see [`schema::NumericsSection`] for their meaning).
@@ -170,9 +180,9 @@ impl Case {
             None => 0,
         }
     }
-    /// Adaptive time stepping (`time.adaptive`).
+    /// Adaptive time stepping (`time.adaptive`, or implied by error control).
     pub fn adaptive(&self) -> bool {
-        self.file.time.as_ref().and_then(|t| t.adaptive).unwrap_or(false)
+        self.error_control.is_some() || self.file.time.as_ref().and_then(|t| t.adaptive).unwrap_or(false)
     }
     /// Semi-implicit membrane update (`time.membrane_update = "semi-implicit"`; default
     /// "explicit").
@@ -453,6 +463,7 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         progress_every,
         petsc_options,
         numerics: Numerics::default(),
+        error_control: None,
     };
     if let Some(c) = &file.capsule {
         case.capsule = Some(validate_capsule(&case, c)?);
@@ -481,7 +492,32 @@ pub fn validate(file: CaseFile) -> Result<Case> {
     if let Some(n) = &file.numerics {
         case.numerics = validate_numerics(n)?;
     }
+    if let (Some(t), Some((dt, _))) = (&file.time, case.time) {
+        case.error_control = validate_error_control(t, dt)?;
+    }
     Ok(case)
+}
+
+/// `time.tolerance`, `time.dt_max`, `time.max_displacement`.
+fn validate_error_control(t: &schema::TimeSection, dt: f64) -> Result<Option<ErrorControl>> {
+    let Some(tolerance) = t.tolerance else {
+        if t.dt_max.is_some() || t.max_displacement.is_some() {
+            return input("time.dt_max / time.max_displacement: only used with error control; give time.tolerance too");
+        }
+        return Ok(None);
+    };
+    if !(tolerance > 0.0 && tolerance < 1.0) {
+        return input(format!("time.tolerance = {tolerance}: the local error of ΔP/ΔPc per step; allowed (0, 1)"));
+    }
+    let dt_max = t.dt_max.unwrap_or(64.0 * dt);
+    if !(dt_max >= dt && dt_max.is_finite()) {
+        return input(format!("time.dt_max = {dt_max}: must be finite and ≥ time.dt = {dt}"));
+    }
+    let max_displacement = t.max_displacement.unwrap_or(0.25);
+    if !(max_displacement > 0.0 && max_displacement <= 4.0) {
+        return input(format!("time.max_displacement = {max_displacement}: element sizes per step; allowed (0, 4]"));
+    }
+    Ok(Some(ErrorControl { tolerance, dt_max, max_displacement }))
 }
 
 /// `[numerics]`: every knob within the range where it means something.

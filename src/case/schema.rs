@@ -125,6 +125,20 @@ pub struct TimeSection {
     /// (default false: a failed step ends the run with exit 3).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub adaptive: Option<bool>,
+    /// Error-controlled Δt: the tolerance τ on the local error of ΔP/ΔPc per step (D_xy in
+    /// the shear box), estimated from the linear-extrapolation predictor (eq. 4-16). Δt then
+    /// starts at `dt`, doubles while the estimate stays below τ/8 and the membrane moves less
+    /// than `max_displacement` element sizes a step, halves above τ; failed steps are retried
+    /// as with `adaptive`. Default: none (fixed Δt).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
+    /// Largest Δt of an error-controlled run (default 64 × dt).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt_max: Option<f64>,
+    /// Largest membrane displacement per step of an error-controlled run, in local element
+    /// sizes (default 0.25).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_displacement: Option<f64>,
     /// Membrane update: "explicit" (default; RK4 in the frozen velocity field, the thesis's
     /// scheme, stable only for Δt below the explicit-coupling limit) or "semi-implicit" (the
     /// same RK4 followed by an implicit correction for the membrane stiffness, see

@@ -42,6 +42,8 @@ pub struct MembraneReport {
     pub remesh: RemeshReport,
     /// Grid-scale folds cut out.
     pub folds: usize,
+    /// Largest displacement of a membrane point over the step, in sizes of its element.
+    pub displacement: f64,
 }
 
 /// The capsule: its membrane, force terms, and the policy of the membrane stages.
@@ -174,14 +176,30 @@ impl CapsuleStage {
         viscosity: f64,
         (locs, g_old): (&[super::Location], &[[f64; 2]]),
     ) -> Result<MembraneReport> {
+        let before = self.membrane.points.clone();
         self.advect(comm, locator, solver, dt, locs)?;
         if self.semi_implicit && self.is_stiff() {
             self.semi_implicit_update(dt, viscosity, g_old)?;
         }
+        let displacement = self.displacement(mesh, &before, locs);
         let remesh = self.remesh(mesh, locator);
         let folds = self.repair_folds()?;
         let volume_shift = self.correct();
-        Ok(MembraneReport { volume_shift, remesh, folds })
+        Ok(MembraneReport { volume_shift, remesh, folds, displacement })
+    }
+
+    /// max_k |X_k − before_k| / h_k, h_k the smaller side of the element `locs[k]` the point
+    /// started in.
+    fn displacement(&self, mesh: &StructuredMesh, before: &[[f64; 2]], locs: &[super::Location]) -> f64 {
+        let mut worst = 0.0f64;
+        for ((x, b), l) in self.membrane.points.iter().zip(before).zip(locs) {
+            let c = mesh.element_coords(l.ex, l.ey);
+            let h = (c[2][0] - c[0][0]).abs().min((c[6][1] - c[0][1]).abs());
+            if h > 0.0 {
+                worst = worst.max((x[0] - b[0]).hypot(x[1] - b[1]) / h);
+            }
+        }
+        worst
     }
 
     /// The residual X − X* + Δt M (G(X) − G(X_k)) of the implicit membrane equation, zero in

@@ -8,6 +8,7 @@ pub mod sys;
 
 mod error;
 mod ksp;
+pub mod log;
 mod matrix;
 mod snes;
 mod vector;

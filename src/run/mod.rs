@@ -88,7 +88,10 @@ pub fn run_case(petsc: &Petsc, case: &Case, out: &Path, start: Start) -> Result<
     if ckpt.is_some() && case.time.is_none() {
         return Err(Error::Input("--restart: a steady case has no checkpoint to continue from".into()));
     }
-    let mut s = setup(petsc, case)?;
+    let mut s = {
+        let _stage = crate::petsc::log::stage("capflow: set-up");
+        setup(petsc, case)?
+    };
     announce(petsc, case, &s, out)?;
     let mut summary = match ckpt {
         Some(c) => restored_summary(petsc, &s, c)?,
@@ -97,7 +100,10 @@ pub fn run_case(petsc: &Petsc, case: &Case, out: &Path, start: Start) -> Result<
     summary.numerics = serde_json::to_value(case.numerics).ok();
     let outcome = match ckpt {
         Some(_) => Ok(None),
-        None => reference::single_phase(petsc, case, &mut s, &mut summary).map(Some),
+        None => {
+            let _stage = crate::petsc::log::stage("capflow: single-phase reference");
+            reference::single_phase(petsc, case, &mut s, &mut summary).map(Some)
+        }
     };
     let outcome = match (outcome, case.time) {
         (Err(e), _) => Err(e),

@@ -28,6 +28,7 @@ fn time_control(case: &Case) -> TimeControl {
         regrow_after: case.numerics.regrow_after,
         dt_min: dt * case.numerics.dt_min_fraction,
         viscosity: case.viscosity,
+        error: case.error_control,
     }
 }
 
@@ -71,7 +72,7 @@ fn fresh_start(petsc: &Petsc, case: &Case, s: &mut Setup, summary: &mut Summary,
         capsule_summary(case, c, summary);
     }
     fields.write(&s.solver, capsule.as_ref(), 0.0)?;
-    Ok(Initial { capsule, tracker, clock: Clock::start(ctl.dt) })
+    Ok(Initial { capsule, tracker, clock: Clock::start_for(ctl) })
 }
 
 /// A restart: the fluid, the capsule, the tracker (its shape history from `series.csv`) and
@@ -127,7 +128,9 @@ pub fn run(petsc: &Petsc, case: &Case, out: &Path, s: &mut Setup, summary: &mut 
             tracker.dt_ceiling = clock.ceiling;
             tracker.dt_min_used = clock.dt_min_used;
             let view = StepView { solver, capsule: cap, rec, clock, row: &row, tracker: &*tracker, summary: &summary_now, last: rec.t >= ctl.t_end * (1.0 - 1e-12) };
-            observers.iter_mut().try_for_each(|o| o.observe(petsc, &view))
+            observers.iter_mut().try_for_each(|o| o.observe(petsc, &view))?;
+            // the quantity the error control follows: ΔP/ΔPc, or the deformation of the shear box
+            Ok(if case.scene == Scene::ShearBox { row.d_xy } else { row.dp_over_dpc })
         })
     };
     finish(petsc, case, s, summary, &init, &times, &ctl, ending, &mut fields)
