@@ -3,79 +3,63 @@
 //! (relative 1e-12), serially and on 2 ranks; a restart on another rank count also works.
 //! Serial runs are bitwise reproducible; 2-rank runs only to round-off (MUMPS schedules its
 //! parallel factorisation dynamically), so the comparison is relative to each column's size.
+//! No wall-clock limit anywhere: the killer waits for the checkpoint or for the run to end, and
+//! every process it starts is killed by its guard on every path (tests/common `Guarded`).
 
 mod common;
 use common::*;
-use std::process::Command;
-use std::time::{Duration, Instant};
+use std::path::Path;
+use std::process::Stdio;
+use std::time::Duration;
 
 const CASE: &str = "constricted_channel_coarse.toml";
 const SETS: [&str; 4] = ["--set", "time.t_end=1.0", "--set", "output.checkpoint_every=50"];
+/// The run is killed once a checkpoint of at least this step exists (of 1000).
+const KILL_AFTER_STEP: u64 = 300;
 
-fn launcher(ranks: usize) -> Command {
-    let mut c = if ranks == 1 {
-        Command::new(bin())
-    } else {
-        let mut c = Command::new("mpirun");
-        c.args(["-n", &ranks.to_string(), "--oversubscribe", "--bind-to", "none"]).arg(bin());
-        c
-    };
-    c.env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-        .env("OMP_NUM_THREADS", "1")
-        .env("OPENBLAS_NUM_THREADS", "1")
-        .env("HDF5_USE_FILE_LOCKING", "FALSE");
-    c
+/// The step of the checkpoint in `path`, if one is there and readable (it is written
+/// atomically, so a checkpoint that exists is complete).
+fn checkpoint_step(path: &Path) -> Option<u64> {
+    if !path.exists() {
+        return None;
+    }
+    capflow::output::read_checkpoint(path).ok().and_then(|c| c.meta["step"].as_u64())
 }
 
-/// Start a run, SIGKILL every process of it (mpirun and its ranks, found by their unique
-/// output directory on the command line) once a checkpoint at step ≥ 300 exists; returns
-/// the step of the checkpoint left behind.
-fn run_and_kill(ranks: usize, out: &std::path::Path) -> u64 {
+/// Start a run and SIGKILL it — mpirun and its ranks, the whole process group — once a
+/// checkpoint at step ≥ KILL_AFTER_STEP exists; returns the step of the checkpoint left
+/// behind. No wall-clock limit: it waits for that checkpoint or for the run to end, whichever
+/// comes first (a run that ends first fails the test); the guard kills the run on every path.
+fn run_and_kill(ranks: usize, out: &Path) -> u64 {
     let o = out.display().to_string();
     let c = case(CASE);
     let mut args = vec!["run", c.as_str(), "--out", o.as_str()];
     args.extend_from_slice(&SETS);
-    let mut child = launcher(ranks)
-        .args(&args)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .expect("start capflow");
-    let t0 = Instant::now();
+    let mut cmd = command(ranks);
+    cmd.args(&args).stdout(Stdio::null()).stderr(Stdio::null());
+    let mut run = Guarded::spawn(&mut cmd);
     let ckpt = out.join("checkpoint.h5");
     loop {
-        if let Ok(Some(status)) = child.try_wait() {
-            panic!("run finished ({status:?}) before it could be killed");
+        if let Some(status) = run.try_wait() {
+            let last = checkpoint_step(&ckpt);
+            panic!("the run ended ({status:?}) before a checkpoint of step ≥ {KILL_AFTER_STEP} was seen (last: {last:?})");
         }
-        if ckpt.exists() {
-            if let Ok(c) = capflow::output::read_checkpoint(&ckpt) {
-                if c.meta["step"].as_u64().unwrap_or(0) >= 300 {
-                    break;
-                }
-            }
-        }
-        assert!(t0.elapsed() < Duration::from_secs(120), "no checkpoint appeared");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    Command::new("pkill").args(["-KILL", "-f", &o]).status().expect("pkill");
-    let _ = child.kill();
-    let _ = child.wait();
-    // let any orphaned rank die before the restart reuses the directory
-    for _ in 0..200 {
-        let alive = Command::new("pgrep").args(["-f", &o]).output().map(|x| !x.stdout.is_empty()).unwrap_or(false);
-        if !alive {
+        if checkpoint_step(&ckpt).is_some_and(|s| s >= KILL_AFTER_STEP) {
             break;
         }
-        std::thread::sleep(Duration::from_millis(20));
+        std::thread::sleep(Duration::from_millis(10));
     }
-    let step = capflow::output::read_checkpoint(&ckpt).unwrap().meta["step"].as_u64().unwrap();
+    // kill every process of the run and wait until none is left, so nothing writes into the
+    // directory the restart reuses
+    run.kill();
+    let step = checkpoint_step(&ckpt).expect("checkpoint readable after the kill");
+    assert!(step >= KILL_AFTER_STEP && step < 1000, "checkpoint of step {step}");
     // the run really died mid-way: no final summary
     assert!(!out.join("summary.json").exists(), "killed run wrote its summary");
     step
 }
 
-fn restart(ranks: usize, dir: &std::path::Path) {
+fn restart(ranks: usize, dir: &Path) {
     let d = dir.display().to_string();
     run_ok(ranks, &["run", "--restart", &d]);
 }
@@ -87,7 +71,7 @@ const TIMING: [&str; 9] = [
 
 /// Series and summary agree to `tol` relative to each column's (or key's) magnitude; the
 /// timing columns and cost counters are left out.
-fn compare(a: &std::path::Path, b: &std::path::Path, tol: f64) {
+fn compare(a: &Path, b: &Path, tol: f64) {
     let (h, ra) = series(a);
     let (_, rb) = series(b);
     assert_eq!(ra.len(), rb.len(), "series lengths");

@@ -1,8 +1,10 @@
-//! Helpers for the integration tests: run the real binary, serially or under `mpirun -n 2`.
+//! Helpers for the integration tests: run the real binary, serially or under `mpirun -n 2`,
+//! each child in a process group of its own that is killed when its guard drops ([`Guarded`]).
 #![allow(dead_code)]
 
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
 
 pub fn bin() -> PathBuf {
     std::env::var_os("CAPFLOW_BIN").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_capflow")))
@@ -28,10 +30,13 @@ fn env(cmd: &mut Command) -> &mut Command {
         .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
         .env("OMP_NUM_THREADS", "1")
         .env("OPENBLAS_NUM_THREADS", "1")
+        .env("HDF5_USE_FILE_LOCKING", "FALSE")
 }
 
-/// Run capflow with `args` on `ranks` ranks (1 = plain process).
-pub fn capflow(ranks: usize, args: &[&str]) -> Output {
+/// The command that runs capflow on `ranks` ranks (1 = plain process, else `mpirun -n`), with
+/// the environment the tests need (MPI as root, one BLAS thread per rank). Start it with
+/// [`Guarded::spawn`].
+pub fn command(ranks: usize) -> Command {
     let mut cmd = if ranks == 1 {
         Command::new(bin())
     } else {
@@ -39,8 +44,103 @@ pub fn capflow(ranks: usize, args: &[&str]) -> Output {
         c.args(["-n", &ranks.to_string(), "--oversubscribe", "--bind-to", "none"]).arg(bin());
         c
     };
-    let out = env(cmd.args(args)).output().expect("start capflow");
-    out
+    env(&mut cmd);
+    cmd
+}
+
+/// Run capflow with `args` on `ranks` ranks (1 = plain process).
+pub fn capflow(ranks: usize, args: &[&str]) -> Output {
+    let mut cmd = command(ranks);
+    cmd.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
+    Guarded::spawn(&mut cmd).wait_with_output()
+}
+
+/// A child process started in a process group of its own, and everything it starts there
+/// (`mpirun`'s ranks, `xvfb-run`'s X server): when the guard drops — the test returned, or
+/// panicked, or the child is no longer wanted — every process left in the group is sent
+/// SIGKILL and the child is reaped. Standard input is /dev/null (a process group in the
+/// background of a terminal would be stopped when it reads the terminal).
+pub struct Guarded {
+    child: Option<Child>,
+    pgid: u32,
+    status: Option<ExitStatus>,
+}
+
+impl Guarded {
+    /// Spawn `cmd` as the leader of a new process group (panics when it cannot start).
+    pub fn spawn(cmd: &mut Command) -> Guarded {
+        cmd.process_group(0).stdin(Stdio::null());
+        let child = cmd.spawn().unwrap_or_else(|e| panic!("cannot start {:?}: {e}", cmd.get_program()));
+        let pgid = child.id();
+        Guarded { child: Some(child), pgid, status: None }
+    }
+
+    /// The child's exit status once it has exited, without blocking.
+    pub fn try_wait(&mut self) -> Option<ExitStatus> {
+        if self.status.is_none() {
+            if let Some(c) = self.child.as_mut() {
+                self.status = c.try_wait().expect("try_wait");
+            }
+        }
+        self.status
+    }
+
+    /// Wait for the child to exit and collect its output (of the pipes the command set up);
+    /// whatever it left running in its group is killed.
+    pub fn wait_with_output(mut self) -> Output {
+        let child = self.child.take().expect("child");
+        let out = child.wait_with_output().expect("wait for the child");
+        self.status = Some(out.status);
+        self.kill();
+        out
+    }
+
+    /// SIGKILL every process of the group, reap the child, and wait until no process of the
+    /// group is left (the kernel delivers SIGKILL at once; the wait is a short formality,
+    /// given up after 30 s rather than hanging the suite).
+    pub fn kill(&mut self) {
+        if !group_members(self.pgid).is_empty() {
+            let _ = Command::new("kill")
+                .args(["-KILL", "--", &format!("-{}", self.pgid)])
+                .stderr(Stdio::null())
+                .status();
+        }
+        if let Some(mut c) = self.child.take() {
+            if let Ok(s) = c.wait() {
+                self.status.get_or_insert(s);
+            }
+        }
+        for _ in 0..3000 {
+            if group_members(self.pgid).is_empty() {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        eprintln!("warning: processes of group {} still alive after SIGKILL: {:?}", self.pgid, group_members(self.pgid));
+    }
+}
+
+impl Drop for Guarded {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// The live (not zombie) processes of process group `pgid`, from /proc.
+fn group_members(pgid: u32) -> Vec<u32> {
+    let mut found = Vec::new();
+    let Ok(dir) = std::fs::read_dir("/proc") else { return found };
+    for e in dir.flatten() {
+        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else { continue };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else { continue };
+        // pid (comm) state ppid pgrp ...: comm may hold spaces and parentheses
+        let Some(after) = stat.rfind(')').map(|i| &stat[i + 1..]) else { continue };
+        let fields: Vec<&str> = after.split_whitespace().collect();
+        if fields.len() > 2 && fields[0] != "Z" && fields[0] != "X" && fields[2] == pgid.to_string() {
+            found.push(pid);
+        }
+    }
+    found
 }
 
 /// Run and insist on exit 0; returns stdout.
