@@ -89,7 +89,7 @@ fn paraview_renders_the_default_scene() {
 
     let png_path = out.join("render.png");
     let script = root().join("scripts").join("render_fields.py");
-    let mut cmd = Command::new("xvfb-run");
+    let mut cmd = session_command("xvfb-run");
     cmd.args(["-a", "-s", "-screen 0 1024x768x24", "pvpython"])
         .arg(&script)
         .arg(&out)
@@ -100,7 +100,7 @@ fn paraview_renders_the_default_scene() {
         .env("HDF5_USE_FILE_LOCKING", "FALSE")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
-    // xvfb-run starts an X server: the guard kills it with pvpython on every path
+    // xvfb-run starts an X server: the guard kills it and pvpython on every path
     let r = Guarded::spawn(&mut cmd).wait_with_output();
     let stdout = String::from_utf8_lossy(&r.stdout);
     let stderr = String::from_utf8_lossy(&r.stderr);

@@ -26,7 +26,7 @@ fn checkpoint_step(path: &Path) -> Option<u64> {
     capflow::output::read_checkpoint(path).ok().and_then(|c| c.meta["step"].as_u64())
 }
 
-/// Start a run and SIGKILL it — mpirun and its ranks, the whole process group — once a
+/// Start a run and SIGKILL it — mpirun and its ranks, its whole session — once a
 /// checkpoint at step ≥ KILL_AFTER_STEP exists; returns the step of the checkpoint left
 /// behind. No wall-clock limit: it waits for that checkpoint or for the run to end, whichever
 /// comes first (a run that ends first fails the test); the guard kills the run on every path.
@@ -138,4 +138,37 @@ fn restart_on_another_rank_count() {
         assert!((x - y).abs() <= 1e-5 * x.abs(), "{key}: serial {x} vs restarted on 2 ranks {y}");
     }
     assert!(num(&sb, "volume_change_max").abs() < 1e-9);
+}
+
+/// The guard of tests/common stops `mpirun` and both its ranks when the test that started them
+/// panics (the ranks sit in process groups of their own: the guard kills the session).
+#[test]
+fn a_panicking_test_leaves_no_rank_behind() {
+    let mut cmd = session_command("mpirun");
+    cmd.args(["-n", "2", "--oversubscribe", "--bind-to", "none", "sleep", "3600"])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    let sid = std::sync::Mutex::new(None);
+    let sleeping = |sid: u32| {
+        session_members(sid)
+            .into_iter()
+            .filter(|p| std::fs::read_to_string(format!("/proc/{p}/comm")).is_ok_and(|c| c.trim() == "sleep"))
+            .count()
+    };
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let mut run = Guarded::spawn(&mut cmd);
+        *sid.lock().unwrap() = Some(run.session());
+        // wait (without a clock) until both ranks run
+        while sleeping(run.session()) < 2 {
+            assert!(run.try_wait().is_none(), "mpirun ended before its ranks started");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        panic!("a test failing while mpirun runs");
+    }));
+    assert!(r.is_err());
+    let sid = sid.lock().unwrap().expect("session");
+    let left = session_members(sid);
+    assert!(left.is_empty(), "processes left behind: {left:?}");
 }

@@ -1,8 +1,7 @@
 //! Helpers for the integration tests: run the real binary, serially or under `mpirun -n 2`,
-//! each child in a process group of its own that is killed when its guard drops ([`Guarded`]).
+//! each child in a session of its own that is killed when its guard drops ([`Guarded`]).
 #![allow(dead_code)]
 
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 
@@ -33,14 +32,24 @@ fn env(cmd: &mut Command) -> &mut Command {
         .env("HDF5_USE_FILE_LOCKING", "FALSE")
 }
 
+/// A command that runs `program` in a session of its own (`setsid PROGRAM ...`; the child is no
+/// process-group leader, so setsid execs in place and the session id is the child's pid).
+/// A session, not just a process group: `mpirun` puts every rank into a process group of its
+/// own, but they stay in its session. Start it with [`Guarded::spawn`].
+pub fn session_command(program: impl AsRef<std::ffi::OsStr>) -> Command {
+    let mut cmd = Command::new("setsid");
+    cmd.arg(program);
+    cmd
+}
+
 /// The command that runs capflow on `ranks` ranks (1 = plain process, else `mpirun -n`), with
-/// the environment the tests need (MPI as root, one BLAS thread per rank). Start it with
-/// [`Guarded::spawn`].
+/// the environment the tests need (MPI as root, one BLAS thread per rank), in a session of its
+/// own. Start it with [`Guarded::spawn`].
 pub fn command(ranks: usize) -> Command {
     let mut cmd = if ranks == 1 {
-        Command::new(bin())
+        session_command(bin())
     } else {
-        let mut c = Command::new("mpirun");
+        let mut c = session_command("mpirun");
         c.args(["-n", &ranks.to_string(), "--oversubscribe", "--bind-to", "none"]).arg(bin());
         c
     };
@@ -55,24 +64,30 @@ pub fn capflow(ranks: usize, args: &[&str]) -> Output {
     Guarded::spawn(&mut cmd).wait_with_output()
 }
 
-/// A child process started in a process group of its own, and everything it starts there
-/// (`mpirun`'s ranks, `xvfb-run`'s X server): when the guard drops — the test returned, or
-/// panicked, or the child is no longer wanted — every process left in the group is sent
-/// SIGKILL and the child is reaped. Standard input is /dev/null (a process group in the
-/// background of a terminal would be stopped when it reads the terminal).
+/// A child process started in a session of its own (see [`session_command`]), and everything
+/// it starts there (`mpirun`'s ranks, `xvfb-run`'s X server): when the guard drops — the test
+/// returned, or panicked, or the child is no longer wanted — every process left in the
+/// session is sent SIGKILL and the child is reaped. Standard input is /dev/null.
 pub struct Guarded {
     child: Option<Child>,
-    pgid: u32,
+    sid: u32,
     status: Option<ExitStatus>,
 }
 
 impl Guarded {
-    /// Spawn `cmd` as the leader of a new process group (panics when it cannot start).
+    /// Spawn `cmd`, made by [`session_command`] or [`command`] (panics otherwise, or when it
+    /// cannot start).
     pub fn spawn(cmd: &mut Command) -> Guarded {
-        cmd.process_group(0).stdin(Stdio::null());
-        let child = cmd.spawn().unwrap_or_else(|e| panic!("cannot start {:?}: {e}", cmd.get_program()));
-        let pgid = child.id();
-        Guarded { child: Some(child), pgid, status: None }
+        assert_eq!(cmd.get_program(), "setsid", "make the command with session_command()");
+        cmd.stdin(Stdio::null());
+        let child = cmd.spawn().unwrap_or_else(|e| panic!("cannot start {:?}: {e}", cmd.get_args().next()));
+        let sid = child.id();
+        Guarded { child: Some(child), sid, status: None }
+    }
+
+    /// The session id (= the child's pid).
+    pub fn session(&self) -> u32 {
+        self.sid
     }
 
     /// The child's exit status once it has exited, without blocking.
@@ -86,7 +101,7 @@ impl Guarded {
     }
 
     /// Wait for the child to exit and collect its output (of the pipes the command set up);
-    /// whatever it left running in its group is killed.
+    /// whatever it left running in its session is killed.
     pub fn wait_with_output(mut self) -> Output {
         let child = self.child.take().expect("child");
         let out = child.wait_with_output().expect("wait for the child");
@@ -95,28 +110,35 @@ impl Guarded {
         out
     }
 
-    /// SIGKILL every process of the group, reap the child, and wait until no process of the
-    /// group is left (the kernel delivers SIGKILL at once; the wait is a short formality,
-    /// given up after 30 s rather than hanging the suite).
+    /// SIGKILL every process of the session, reap the child, and wait until no process of the
+    /// session is left (SIGKILL acts at once; the wait is a formality, given up with a warning
+    /// after 30 s rather than hanging the suite).
     pub fn kill(&mut self) {
-        if !group_members(self.pgid).is_empty() {
-            let _ = Command::new("kill")
-                .args(["-KILL", "--", &format!("-{}", self.pgid)])
-                .stderr(Stdio::null())
-                .status();
+        for _ in 0..3000 {
+            let live = session_members(self.sid);
+            if live.is_empty() {
+                break;
+            }
+            let mut kill = Command::new("kill");
+            kill.arg("-KILL").arg("--").args(live.iter().map(|p| p.to_string()));
+            let _ = kill.stderr(Stdio::null()).status();
+            if let Some(c) = self.child.as_mut() {
+                if let Ok(Some(s)) = c.try_wait() {
+                    self.status.get_or_insert(s);
+                    self.child = None;
+                }
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
         }
         if let Some(mut c) = self.child.take() {
             if let Ok(s) = c.wait() {
                 self.status.get_or_insert(s);
             }
         }
-        for _ in 0..3000 {
-            if group_members(self.pgid).is_empty() {
-                return;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(10));
+        let left = session_members(self.sid);
+        if !left.is_empty() {
+            eprintln!("warning: processes of session {} still alive after SIGKILL: {left:?}", self.sid);
         }
-        eprintln!("warning: processes of group {} still alive after SIGKILL: {:?}", self.pgid, group_members(self.pgid));
     }
 }
 
@@ -126,17 +148,17 @@ impl Drop for Guarded {
     }
 }
 
-/// The live (not zombie) processes of process group `pgid`, from /proc.
-fn group_members(pgid: u32) -> Vec<u32> {
+/// The live (not zombie) processes of session `sid`, from /proc.
+pub fn session_members(sid: u32) -> Vec<u32> {
     let mut found = Vec::new();
     let Ok(dir) = std::fs::read_dir("/proc") else { return found };
     for e in dir.flatten() {
         let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else { continue };
         let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else { continue };
-        // pid (comm) state ppid pgrp ...: comm may hold spaces and parentheses
+        // pid (comm) state ppid pgrp session ...: comm may hold spaces and parentheses
         let Some(after) = stat.rfind(')').map(|i| &stat[i + 1..]) else { continue };
         let fields: Vec<&str> = after.split_whitespace().collect();
-        if fields.len() > 2 && fields[0] != "Z" && fields[0] != "X" && fields[2] == pgid.to_string() {
+        if fields.len() > 3 && fields[0] != "Z" && fields[0] != "X" && fields[3] == sid.to_string() {
             found.push(pid);
         }
     }
