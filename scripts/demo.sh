@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# Quick start: install what is missing, build, run the default scene, say where the output is.
+# Quick start: install what a run needs when it is missing (scripts/setup.sh, without the test
+# packages), build, run the default scene (cases/constricted_channel_coarse.toml), say where
+# the output is.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
