@@ -38,7 +38,9 @@ fn env(cmd: &mut Command) -> &mut Command {
 /// own, but they stay in its session. Start it with [`Guarded::spawn`].
 pub fn session_command(program: impl AsRef<std::ffi::OsStr>) -> Command {
     let mut cmd = Command::new("setsid");
-    cmd.arg(program);
+    // --wait only matters if setsid had to fork (it does not here): the exit status stays the
+    // program's
+    cmd.arg("--wait").arg(program);
     cmd
 }
 
