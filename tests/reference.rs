@@ -232,6 +232,13 @@ fn summary_runs() -> Vec<(String, Vec<String>, i32)> {
     ));
     // a tracer that crosses the throat in its first steps: u_cg_throat
     runs.push(("verify/tracer_channel_coarse.toml".into(), s(&["--set", "capsule.center_x=2.2495e-3", "--set", "time.t_end=3e-3"]), 0));
+    // a run that fails in a time step: a stiff capsule with the explicit update at 16× its
+    // explicit-coupling limit leaves the fluid within a few steps (the failed state's time)
+    runs.push((
+        "constricted_channel_coarse.toml".into(),
+        s(&["--set", "capsule.ca_s=0.005", "--set", "time.membrane_update=\"explicit\"", "--set", "time.t_end=0.1"]),
+        3,
+    ));
     // a failed run (Newton limited to one iteration at an unreachable tolerance)
     runs.push((
         "verify/transient_channel_coarse.toml".into(),
@@ -245,7 +252,7 @@ fn summary_runs() -> Vec<(String, Vec<String>, i32)> {
 fn every_series_column_and_summary_key_is_documented() {
     let series_doc: BTreeSet<String> = rows("series.csv").keys().cloned().collect();
     let summary_doc: BTreeSet<String> = rows("summary.json").keys().cloned().collect();
-    let columns: BTreeSet<String> = capflow::run::SERIES_COLUMNS.iter().map(|c| c.to_string()).collect();
+    let columns: BTreeSet<String> = capflow::output::SeriesRow::COLUMNS.iter().map(|c| c.to_string()).collect();
     assert_same("series.csv columns", &columns, &series_doc);
 
     let mut keys = BTreeSet::new();

@@ -27,7 +27,6 @@ use crate::mesh::{DofLayout, StructuredMesh};
 use crate::output::{Checkpoint, SeriesRow, Summary};
 use crate::petsc::Petsc;
 use crate::stepper::PhaseTimes;
-use observers::{Fields, Series};
 use std::path::Path;
 use std::time::Instant;
 
@@ -93,6 +92,7 @@ pub fn run_case(petsc: &Petsc, case: &Case, out: &Path, start: Start) -> Result<
         setup(petsc, case)?
     };
     announce(petsc, case, &s, out)?;
+    let mut outputs = transient::Outputs::open(petsc, case, out, &s, ckpt)?;
     let mut summary = match ckpt {
         Some(c) => restored_summary(petsc, &s, c)?,
         None => new_summary(case, &s),
@@ -107,8 +107,8 @@ pub fn run_case(petsc: &Petsc, case: &Case, out: &Path, start: Start) -> Result<
     };
     let outcome = match (outcome, case.time) {
         (Err(e), _) => Err(e),
-        (Ok(steady), None) => steady_output(petsc, out, &mut s, &summary, steady),
-        (Ok(_), Some(_)) => transient::run(petsc, case, out, &mut s, &mut summary, ckpt),
+        (Ok(steady), None) => steady_output(petsc, &mut outputs, &mut s, &summary, steady),
+        (Ok(_), Some(_)) => transient::run(petsc, case, out, &mut s, &mut summary, ckpt, &mut outputs),
     };
     summarise(petsc, out, &s, &mut summary, t_run, outcome)
 }
@@ -168,7 +168,7 @@ fn restored_summary(petsc: &Petsc, s: &Setup, c: &Checkpoint) -> Result<Summary>
 }
 
 /// A steady case: one series row (ΔPc) and one snapshot.
-fn steady_output(petsc: &Petsc, out: &Path, s: &mut Setup, summary: &Summary, rep: Option<StepReport>) -> Result<()> {
+fn steady_output(petsc: &Petsc, outputs: &mut transient::Outputs, s: &mut Setup, summary: &Summary, rep: Option<StepReport>) -> Result<()> {
     let Some(rep) = rep else { return Ok(()) };
     let dp_c = summary.dp_c.unwrap_or(0.0);
     let row = SeriesRow {
@@ -180,8 +180,8 @@ fn steady_output(petsc: &Petsc, out: &Path, s: &mut Setup, summary: &Summary, re
         solve_s: rep.wall_s,
         ..Default::default()
     };
-    Series::open(petsc, out, None)?.write(&row)?;
-    Fields::create(petsc, out, &s.mesh, 1, None)?.write(&s.solver, None, 0.0)
+    outputs.series.write(&row)?;
+    outputs.fields.write(&s.solver, None, 0.0)
 }
 
 /// The measured mean outlet pressure of the current state. Collective.

@@ -87,14 +87,13 @@ fn restart(case: &Case, s: &mut Setup, out: &Path, c: &Checkpoint) -> Result<Ini
 
 /// The transient phase: time loop from the initial state to t_end (or the capsule at the
 /// outlet, or a failure), the series, fields, checkpoints and progress written as it goes.
-pub fn run(petsc: &Petsc, case: &Case, out: &Path, s: &mut Setup, summary: &mut Summary, ckpt: Option<&Checkpoint>) -> Result<()> {
+pub fn run(petsc: &Petsc, case: &Case, out: &Path, s: &mut Setup, summary: &mut Summary, ckpt: Option<&Checkpoint>, outputs: &mut Outputs) -> Result<()> {
     let ctl = time_control(case);
-    let resume = ckpt.map(|c| (c.meta["step"].as_u64().unwrap_or(0) as usize, c.meta["t"].as_f64().unwrap_or(0.0)));
-    let mut series = Series::open(petsc, out, resume.map(|r| r.0))?;
-    let mut fields = Fields::create(petsc, out, &s.mesh, case.fields_every, resume.map(|r| r.1))?;
+    let resume = ckpt.map(resume_point);
+    let Outputs { series, fields } = outputs;
     let mut init = match ckpt {
         Some(c) => restart(case, s, out, c)?,
-        None => fresh_start(petsc, case, s, summary, &ctl, &mut fields)?,
+        None => fresh_start(petsc, case, s, summary, &ctl, fields)?,
     };
     let (start_step, start_t) = resume.unwrap_or((0, 0.0));
     let mut checkpoints = Checkpoints { out: out.to_path_buf(), every: case.checkpoint_every, case, layout: s.solver.problem().layout.clone() };
@@ -109,7 +108,7 @@ pub fn run(petsc: &Petsc, case: &Case, out: &Path, s: &mut Setup, summary: &mut 
     };
     let mut times = PhaseTimes::default();
     let ending = {
-        let mut observers: [&mut dyn StepObserver; 4] = [&mut series, &mut fields, &mut checkpoints, &mut progress];
+        let mut observers: [&mut dyn StepObserver; 4] = [series, fields, &mut checkpoints, &mut progress];
         let tracker = &mut init.tracker;
         let summary_now = summary.clone();
         let mesh = s.mesh.clone();
@@ -133,7 +132,29 @@ pub fn run(petsc: &Petsc, case: &Case, out: &Path, s: &mut Setup, summary: &mut 
             Ok(if case.scene == Scene::ShearBox { row.d_xy } else { row.dp_over_dpc })
         })
     };
-    finish(petsc, case, s, summary, &init, &times, &ctl, ending, &mut fields)
+    finish(petsc, case, s, summary, &init, &times, &ctl, ending, fields)
+}
+
+/// The step and time a checkpoint continues from.
+fn resume_point(c: &Checkpoint) -> (usize, f64) {
+    (c.meta["step"].as_u64().unwrap_or(0) as usize, c.meta["t"].as_f64().unwrap_or(0.0))
+}
+
+/// `series.csv` and the field files of a run, opened before anything is solved (a run that
+/// fails in its first solve still leaves them), resumed at a checkpoint's step and time.
+pub struct Outputs {
+    pub series: Series,
+    pub fields: Fields,
+}
+
+impl Outputs {
+    pub fn open(petsc: &Petsc, case: &Case, out: &Path, s: &Setup, ckpt: Option<&Checkpoint>) -> Result<Outputs> {
+        let resume = ckpt.map(resume_point);
+        Ok(Outputs {
+            series: Series::open(petsc, out, resume.map(|r| r.0))?,
+            fields: Fields::create(petsc, out, &s.mesh, case.fields_every, resume.map(|r| r.1))?,
+        })
+    }
 }
 
 /// The end of the transient phase: steps, how it ended, the pressure jump, the tracker's keys;
