@@ -193,23 +193,36 @@ pub fn local_error(prev: [f64; 2], cur: [f64; 2], new: [f64; 2]) -> f64 {
 
 /// Error control after an accepted step (Δt only doubles or halves, so the kept Jacobian is
 /// refactored only then): halve Δt when the local error exceeds τ or the membrane moved more
-/// than `max_displacement` element sizes; double it (up to the ceiling) when, for three steps
-/// running, the error stayed below τ/8 (doubling a first-order step quadruples it) and the
-/// displacement below half its limit.
-fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case::ErrorControl, clock: &mut Clock, point: [f64; 2], displacement: f64) {
-    let err = if clock.monitored >= 2 { local_error(clock.monitor[0], clock.monitor[1], point) } else { 0.0 };
+/// than `max_displacement` element sizes; double it (up to the ceiling) when, [`GROW_AFTER`]
+/// steps after the last change, the error is known and below τ/8 (doubling a first-order step
+/// quadruples it) and the displacement below half its limit.
+/// Steps at one Δt before an error-controlled run doubles it: each change refactors the kept
+/// Jacobian, so Δt should not chatter.
+const GROW_AFTER: usize = 10;
+
+fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case::ErrorControl, clock: &mut Clock, point: [f64; 2], membrane: &MembraneReport) {
+    // the estimate needs three points at the current Δt on one membrane grid: across a change
+    // of Δt it would also see the jump of the O(Δt) coupling error, across a remeshing the
+    // jump of ΔP a new grid makes; neither is a local truncation error
+    let regridded = membrane.remesh.split + membrane.remesh.merged + membrane.folds > 0;
+    if regridded {
+        clock.monitored = 0;
+    }
+    let err = (clock.monitored >= 2 && clock.good >= 2).then(|| local_error(clock.monitor[0], clock.monitor[1], point));
     clock.monitor = [clock.monitor[1], point];
     clock.monitored = (clock.monitored + 1).min(2);
     let dt_used = clock.dt;
-    if (err > ec.tolerance || displacement > ec.max_displacement) && 0.5 * clock.dt >= ctl.dt_min {
+    let moved = membrane.displacement;
+    if (err.is_some_and(|e| e > ec.tolerance) || moved > ec.max_displacement) && 0.5 * clock.dt >= ctl.dt_min {
         clock.dt *= 0.5;
         clock.good = 0;
-    } else if err < ec.tolerance / 8.0 && displacement < 0.5 * ec.max_displacement && clock.good >= 3 {
+    } else if err.is_some_and(|e| e < ec.tolerance / 8.0) && moved < 0.5 * ec.max_displacement && clock.good >= GROW_AFTER {
         clock.dt = (2.0 * clock.dt).min(clock.ceiling).min(ec.dt_max);
         clock.good = 0;
     }
     if clock.dt != dt_used && comm.rank() == 0 {
-        eprintln!("error control: t = {:.4e} s: local error {err:.2e} (τ {:.1e}), displacement {displacement:.2} elements: Δt {dt_used:.3e} → {:.3e} s", clock.t, ec.tolerance, clock.dt);
+        let e = err.map_or("–".to_string(), |e| format!("{e:.2e}"));
+        eprintln!("error control: t = {:.4e} s: local error {e} (τ {:.1e}), displacement {moved:.2} elements: Δt {dt_used:.3e} → {:.3e} s", clock.t, ec.tolerance, clock.dt);
     }
 }
 
@@ -282,7 +295,7 @@ pub fn run_transient(
         };
         drop(output_stage);
         if let Some(ec) = &ctl.error {
-            control_error(comm, ctl, ec, &mut clock, [t, monitored], rec.membrane.displacement);
+            control_error(comm, ctl, ec, &mut clock, [t, monitored], &rec.membrane);
         }
         times.output_s += t_out.elapsed().as_secs_f64();
     }
