@@ -9,6 +9,9 @@
 //!   tangents and normals.
 //! - [`remesh`]: the dynamic membrane grid (split long / merge short segments, carrying the
 //!   reference length and radius so no spurious stress appears).
+//! - [`banded`]: the O(n) banded LU (partial pivoting, cyclic bands folded) of the
+//!   semi-implicit update's system I + Δt M K.
+//! - [`crossing`]: the first self-crossing of the polyline, by binning segments in a grid.
 //! - [`stiffness`]: the tangent stiffness ∂G/∂X of the point forces and the grid-scale
 //!   mobility, for the semi-implicit membrane update.
 //! - [`bending`]: the optional bending stiffness (linear law with the unstressed capsule's
@@ -20,8 +23,10 @@
 //!
 //! Everything here is plain Rust on `f64` and is replicated on every rank.
 
+pub mod banded;
 pub mod bending;
 pub mod contact;
+pub mod crossing;
 pub mod curve;
 pub mod laws;
 pub mod metrics;
