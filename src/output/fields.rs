@@ -15,10 +15,16 @@
 //! ```
 //! `fields.xdmf` is a temporal collection; each time step is a spatial collection holding the
 //! grid `fluid` (Quadrilateral) and, when given, the grid `membrane` (Polyline topology, 2 nodes
-//! per element, i.e. one line cell per segment). It is rewritten (via a temporary file and a
-//! rename) after every snapshot, once the HDF5 data are flushed, so a run killed mid-way always
-//! leaves a valid pair. Before the first snapshot it holds the bare mesh (one Uniform grid, no
-//! time collection: ParaView 5.11's XDMFReader segfaults on an empty temporal collection).
+//! per element, i.e. one line cell per segment). It is written after every snapshot, once the
+//! HDF5 data are flushed: whole (via a temporary file and a rename) when it is created, at the
+//! first snapshot and on resume; at every later snapshot only its end changes — the closing
+//! tags are overwritten by the new time step's grid followed by the closing tags again, one
+//! write at the end of the file — so a snapshot costs O(1), not O(snapshots). A run killed
+//! between snapshots leaves a valid pair; a kill inside that single write can leave the tail
+//! cut short, which the next writer repairs (a resume, or a writer that finds the file not
+//! ending as it left it, rewrites it whole). Before the first snapshot it holds the bare mesh
+//! (one Uniform grid, no time collection: ParaView 5.11's XDMFReader segfaults on an empty
+//! temporal collection).
 //! HDF5 paths in it are relative to the xdmf file (`fields.h5:/...`).
 //! Read by ParaView 5.11's `XDMFReader` (Xdmf2) and `Xdmf3ReaderS`/`Xdmf3ReaderT`.
 
@@ -67,10 +73,17 @@ pub struct FieldWriter {
     steps: Vec<StepInfo>,
     /// Number of the next `/step_NNNNNN` group (continues after the last kept one on resume).
     next_index: usize,
+    /// Byte offset of [`XDMF_TAIL`] in `fields.xdmf` while the file on disk is the temporal
+    /// collection this writer last wrote (None: the bare mesh, or unknown).
+    tail_at: Option<u64>,
 }
 
 const H5_NAME: &str = "fields.h5";
 const XDMF_NAME: &str = "fields.xdmf";
+/// The start of `fields.xdmf`, up to and including `<Domain>`.
+const XDMF_HEAD: &str = "<?xml version=\"1.0\" ?>\n<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n<Xdmf Version=\"3.0\" xmlns:xi=\"http://www.w3.org/2001/XInclude\">\n  <Domain>\n";
+/// The closing tags of the temporal collection, the domain and the file.
+const XDMF_TAIL: &str = "    </Grid>\n  </Domain>\n</Xdmf>\n";
 const RESERVED_MEMBRANE_NAMES: [&str; 2] = ["points", "connectivity"];
 
 fn check_finite(path: &Path, field: &str, data: &[f64], per: usize) -> Result<(), OutputError> {
@@ -173,7 +186,7 @@ impl FieldWriter {
         })()
         .at(&h5_path)?;
 
-        let w = FieldWriter {
+        let mut w = FieldWriter {
             h5_path,
             xdmf_path,
             h5_name: H5_NAME.to_string(),
@@ -182,6 +195,7 @@ impl FieldWriter {
             n_cells: m,
             steps: Vec::new(),
             next_index: 0,
+            tail_at: None,
         };
         w.write_xdmf()?;
         Ok(w)
@@ -306,7 +320,7 @@ impl FieldWriter {
         }
         file.flush().at(&p)?;
 
-        let w = FieldWriter {
+        let mut w = FieldWriter {
             h5_path,
             xdmf_path,
             h5_name: H5_NAME.to_string(),
@@ -315,6 +329,7 @@ impl FieldWriter {
             n_cells: m,
             steps,
             next_index,
+            tail_at: None,
         };
         w.write_xdmf()?;
         Ok(w)
@@ -323,7 +338,7 @@ impl FieldWriter {
     /// Append one snapshot: node velocity (N×2 given; stored as N×3 with 0 z-component), node
     /// pressure (N), cell pressure (M), optional membrane polyline, in group `/step_NNNNNN`.
     /// Refuses (Err, nothing written) any NaN/inf in the data, naming the field and index, and
-    /// any length mismatch. Flushes the h5 file, then rewrites `fields.xdmf`.
+    /// any length mismatch. Flushes the h5 file, then appends the step to `fields.xdmf`.
     pub fn write_snapshot(
         &mut self,
         t: f64,
@@ -427,7 +442,7 @@ impl FieldWriter {
                 fields,
             }),
         });
-        self.write_xdmf()
+        self.append_xdmf()
     }
 
     /// Number of snapshots written so far.
@@ -484,13 +499,38 @@ impl FieldWriter {
         let _ = writeln!(s, "{ind}</Grid>");
     }
 
-    fn xdmf_text(&self) -> String {
+    /// The grid of one time step: a spatial collection of the fluid and the membrane.
+    fn step_text(&self, st: &StepInfo) -> String {
         let h5 = xml_escape(&self.h5_name);
         let mut s = String::new();
-        s.push_str("<?xml version=\"1.0\" ?>\n");
-        s.push_str("<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n");
-        s.push_str("<Xdmf Version=\"3.0\" xmlns:xi=\"http://www.w3.org/2001/XInclude\">\n");
-        s.push_str("  <Domain>\n");
+        let g = &st.group;
+        let _ = writeln!(s, "      <Grid Name=\"{g}\" GridType=\"Collection\" CollectionType=\"Spatial\">");
+        let _ = writeln!(s, "        <Time Value=\"{:e}\"/>", st.t);
+        self.fluid_grid(&mut s, "        ", Some(g));
+        if let Some(mi) = &st.membrane {
+            let (k, ns) = (mi.n_points, mi.n_segments);
+            s.push_str("        <Grid Name=\"membrane\" GridType=\"Uniform\">\n");
+            let _ = writeln!(s, "          <Topology TopologyType=\"Polyline\" NodesPerElement=\"2\" NumberOfElements=\"{ns}\">");
+            let _ = writeln!(s, "            <DataItem Dimensions=\"{ns} 2\" NumberType=\"Int\" Precision=\"8\" Format=\"HDF\">{h5}:/{g}/membrane/connectivity</DataItem>");
+            s.push_str("          </Topology>\n");
+            s.push_str("          <Geometry GeometryType=\"XYZ\">\n");
+            let _ = writeln!(s, "            <DataItem Dimensions=\"{k} 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{h5}:/{g}/membrane/points</DataItem>");
+            s.push_str("          </Geometry>\n");
+            for name in &mi.fields {
+                let _ = writeln!(s, "          <Attribute Name=\"{name}\" AttributeType=\"Scalar\" Center=\"Node\">");
+                let _ = writeln!(s, "            <DataItem Dimensions=\"{k}\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{h5}:/{g}/membrane/{name}</DataItem>");
+                s.push_str("          </Attribute>\n");
+            }
+            s.push_str("        </Grid>\n");
+        }
+        s.push_str("      </Grid>\n");
+        s
+    }
+
+    /// The whole `fields.xdmf`: [`XDMF_HEAD`], the temporal collection of every step (or the
+    /// bare mesh before the first), [`XDMF_TAIL`].
+    fn xdmf_text(&self) -> String {
+        let mut s = String::from(XDMF_HEAD);
         if self.steps.is_empty() {
             // No snapshot yet: the bare mesh, no time collection (ParaView 5.11's XDMFReader
             // crashes on an empty temporal collection).
@@ -501,38 +541,17 @@ impl FieldWriter {
         }
         s.push_str("    <Grid Name=\"fields\" GridType=\"Collection\" CollectionType=\"Temporal\">\n");
         for st in &self.steps {
-            let g = &st.group;
-            let _ = writeln!(s, "      <Grid Name=\"{g}\" GridType=\"Collection\" CollectionType=\"Spatial\">");
-            let _ = writeln!(s, "        <Time Value=\"{:e}\"/>", st.t);
-            self.fluid_grid(&mut s, "        ", Some(g));
-            // membrane
-            if let Some(mi) = &st.membrane {
-                let (k, ns) = (mi.n_points, mi.n_segments);
-                s.push_str("        <Grid Name=\"membrane\" GridType=\"Uniform\">\n");
-                let _ = writeln!(s, "          <Topology TopologyType=\"Polyline\" NodesPerElement=\"2\" NumberOfElements=\"{ns}\">");
-                let _ = writeln!(s, "            <DataItem Dimensions=\"{ns} 2\" NumberType=\"Int\" Precision=\"8\" Format=\"HDF\">{h5}:/{g}/membrane/connectivity</DataItem>");
-                s.push_str("          </Topology>\n");
-                s.push_str("          <Geometry GeometryType=\"XYZ\">\n");
-                let _ = writeln!(s, "            <DataItem Dimensions=\"{k} 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{h5}:/{g}/membrane/points</DataItem>");
-                s.push_str("          </Geometry>\n");
-                for name in &mi.fields {
-                    let _ = writeln!(s, "          <Attribute Name=\"{name}\" AttributeType=\"Scalar\" Center=\"Node\">");
-                    let _ = writeln!(s, "            <DataItem Dimensions=\"{k}\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{h5}:/{g}/membrane/{name}</DataItem>");
-                    s.push_str("          </Attribute>\n");
-                }
-                s.push_str("        </Grid>\n");
-            }
-            s.push_str("      </Grid>\n");
+            s.push_str(&self.step_text(st));
         }
-        s.push_str("    </Grid>\n");
-        s.push_str("  </Domain>\n");
-        s.push_str("</Xdmf>\n");
+        s.push_str(XDMF_TAIL);
         s
     }
 
-    /// Write `fields.xdmf` through `fields.xdmf.tmp` + rename, so it is never half-written.
-    fn write_xdmf(&self) -> Result<(), OutputError> {
+    /// Write `fields.xdmf` whole through `fields.xdmf.tmp` + rename, so it is never
+    /// half-written.
+    fn write_xdmf(&mut self) -> Result<(), OutputError> {
         let text = self.xdmf_text();
+        self.tail_at = None;
         let tmp = self.xdmf_path.with_file_name(format!("{XDMF_NAME}.tmp"));
         let r = (|| -> std::io::Result<()> {
             let mut f = fs::File::create(&tmp)?;
@@ -545,7 +564,46 @@ impl FieldWriter {
             let _ = fs::remove_file(&tmp);
             return Err(OutputError::at(&self.xdmf_path, e));
         }
+        if !self.steps.is_empty() {
+            self.tail_at = Some((text.len() - XDMF_TAIL.len()) as u64);
+        }
         Ok(())
+    }
+
+    /// Add the last step to `fields.xdmf`: overwrite [`XDMF_TAIL`] at `tail_at` by the step's
+    /// grid and the tail (one write; the file only grows). The whole file is written instead
+    /// when there is no temporal collection yet or the file does not end in the tail where
+    /// this writer left it.
+    fn append_xdmf(&mut self) -> Result<(), OutputError> {
+        let (Some(at), Some(last)) = (self.tail_at, self.steps.last()) else {
+            return self.write_xdmf();
+        };
+        let step = self.step_text(last);
+        let mut f = match fs::OpenOptions::new().read(true).write(true).open(&self.xdmf_path) {
+            Ok(f) if Self::ends_in_tail(&f, at) => f,
+            _ => return self.write_xdmf(),
+        };
+        self.tail_at = None;
+        let r = (|| -> std::io::Result<()> {
+            use std::io::{Seek, SeekFrom};
+            f.seek(SeekFrom::Start(at))?;
+            f.write_all(format!("{step}{XDMF_TAIL}").as_bytes())?;
+            f.sync_data()
+        })();
+        r.map_err(|e| OutputError::at(&self.xdmf_path, e))?;
+        self.tail_at = Some(at + step.len() as u64);
+        Ok(())
+    }
+
+    /// Whether file `f` is exactly `at` bytes followed by [`XDMF_TAIL`].
+    fn ends_in_tail(f: &fs::File, at: u64) -> bool {
+        use std::io::{Read, Seek, SeekFrom};
+        let mut f = f;
+        let mut buf = vec![0u8; XDMF_TAIL.len()];
+        f.metadata().map_or(false, |m| m.len() == at + XDMF_TAIL.len() as u64)
+            && f.seek(SeekFrom::Start(at)).is_ok()
+            && f.read_exact(&mut buf).is_ok()
+            && buf == XDMF_TAIL.as_bytes()
     }
 }
 
@@ -779,6 +837,58 @@ mod tests {
         }
         drop(w); // Drop closes
         assert!(hdf5::File::open(d.join("fields.h5")).unwrap().link_exists("step_000003"));
+        let _ = fs::remove_dir_all(&d);
+    }
+
+    /// Each snapshot after the first only replaces the closing tags: the file after k
+    /// snapshots starts with the file after k − 1 less its tail, and equals the whole text
+    /// the writer would generate; a file that no longer ends as the writer left it (edited,
+    /// cut short) is rewritten whole at the next snapshot.
+    #[test]
+    fn xdmf_append_only_changes_the_tail() {
+        let d = temp_dir("fields_append");
+        let mesh = channel_mesh(3, 2);
+        let mut w = FieldWriter::create(&d, &mesh).unwrap();
+        let (pts, t1) = circle(12, 1.0, 0.3);
+        let poly = Polyline { points: &pts, closed: true, point_data: vec![("T1", &t1[..])] };
+        let mut before = String::new();
+        for s in 0..6 {
+            let (v, p, pc) = fields(&mesh, 1.0 + s as f64);
+            let m = if s % 2 == 1 { Some(&poly) } else { None };
+            w.write_snapshot(0.1 * s as f64, &v, &p, &pc, m).unwrap();
+            let x = fs::read_to_string(d.join("fields.xdmf")).unwrap();
+            assert_eq!(x, w.xdmf_text(), "snapshot {s}");
+            assert!(x.ends_with(XDMF_TAIL));
+            if s > 0 {
+                assert!(x.starts_with(&before[..before.len() - XDMF_TAIL.len()]), "snapshot {s} rewrote earlier steps");
+                assert_eq!(w.tail_at, Some((x.len() - XDMF_TAIL.len()) as u64));
+            }
+            before = x;
+        }
+        // cut short (a kill inside the write): the next snapshot writes the whole file
+        fs::write(d.join("fields.xdmf"), &before[..before.len() - 10]).unwrap();
+        let (v, p, pc) = fields(&mesh, 9.0);
+        w.write_snapshot(1.0, &v, &p, &pc, None).unwrap();
+        let x = fs::read_to_string(d.join("fields.xdmf")).unwrap();
+        assert_well_formed(&x);
+        assert_eq!(x, w.xdmf_text());
+        assert_eq!(count(&x, "<Time "), 7);
+        // edited elsewhere, same length: also rewritten
+        fs::write(d.join("fields.xdmf"), x.replace("</Xdmf>", "</XDMF>")).unwrap();
+        w.write_snapshot(1.1, &v, &p, &pc, None).unwrap();
+        let x = fs::read_to_string(d.join("fields.xdmf")).unwrap();
+        assert_eq!(x, w.xdmf_text());
+        assert_eq!(count(&x, "<Time "), 8);
+        drop(w);
+        // a resumed writer appends to the file it rewrote
+        let mut w = FieldWriter::resume(&d, &mesh, 0.35).unwrap();
+        assert_eq!(w.snapshots(), 4);
+        w.write_snapshot(0.4, &v, &p, &pc, Some(&poly)).unwrap();
+        let x = fs::read_to_string(d.join("fields.xdmf")).unwrap();
+        assert_well_formed(&x);
+        assert_eq!(x, w.xdmf_text());
+        assert_eq!(count(&x, "<Time "), 5);
+        assert_eq!(count(&x, "<Grid Name=\"membrane\""), 3);
         let _ = fs::remove_dir_all(&d);
     }
 
