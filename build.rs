@@ -80,6 +80,12 @@ const FUNCTIONS: &[&str] = &[
     "PCSetType",
     "PCFactorSetMatSolverType",
     "PCFactorGetMatrix",
+    "PCGetType",
+    "PCSetFromOptions",
+    "PCFieldSplitSetIS",
+    "PCFieldSplitSetSchurPre",
+    "ISCreateStride",
+    "ISDestroy",
     "SNESCreate",
     "SNESDestroy",
     "SNESSetFunction",
@@ -94,7 +100,7 @@ const FUNCTIONS: &[&str] = &[
     "SNESGetFunctionNorm",
 ];
 
-const TYPES: &[&str] = &["PetscErrorType", "MatInfo", "MatInfoType", "MatOption", "NormType"];
+const TYPES: &[&str] = &["PetscErrorType", "MatInfo", "MatInfoType", "MatOption", "NormType", "PCFieldSplitSchurPreType"];
 
 const VARS: &[&str] = &["SNESConvergedReasons"];
 

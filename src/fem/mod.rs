@@ -18,6 +18,7 @@
 
 pub mod geometry;
 pub mod kernels;
+pub mod mass;
 pub mod p1disc;
 pub mod q2;
 pub mod quadrature;

@@ -1,5 +1,12 @@
 //! Steady solve and backward-Euler stepping with the linear-extrapolation predictor (eq. 4-16),
 //! Newton by PETSc SNES, LU by MUMPS unless the options database says otherwise.
+//!
+//! With `-pc_type fieldsplit` the PC gets the velocity and pressure dofs as the splits `u` and
+//! `p` and the pressure mass matrix M_p/μ ([`crate::fem::mass`]) as the preconditioning
+//! matrix of the Schur complement, so e.g.
+//! `-ksp_type fgmres -pc_type fieldsplit -pc_fieldsplit_type schur
+//! -pc_fieldsplit_schur_fact_type full -fieldsplit_u_pc_type hypre
+//! -fieldsplit_u_pc_hypre_type boomeramg -fieldsplit_p_pc_type jacobi` runs without MUMPS.
 
 use super::bc::BoundaryConditions;
 use super::problem::FluidProblem;
@@ -7,7 +14,9 @@ use crate::error::{Error, Result};
 use crate::fem::geometry::Geometry;
 use crate::fem::kernels::FluidParams;
 use crate::mesh::{DofLayout, StructuredMesh};
-use crate::petsc::{Matrix, Petsc, Snes, SolveReport, Vector};
+use crate::fem::mass::pressure_mass;
+use crate::petsc::{IndexSet, Matrix, Petsc, Snes, SolveReport, Vector};
+use mpi::topology::SimpleCommunicator;
 use std::time::Instant;
 
 /// What one nonlinear solve did.
@@ -48,6 +57,51 @@ pub struct SolverOptions {
     pub refresh_after: usize,
 }
 
+/// Owned velocity dofs of `layout`'s rank (they come first in its range) and the first
+/// pressure dof of that rank in the pressure-only numbering (all ranks' pressure dofs in
+/// rank order).
+fn velocity_count_and_pressure_start(layout: &DofLayout) -> (usize, usize) {
+    let nu = |r: usize| 2 * (layout.node_cols[r].1 - layout.node_cols[r].0) * (2 * layout.ney + 1);
+    let p_start = (0..layout.rank).map(|r| layout.n_owned_by(r) - nu(r)).sum();
+    (nu(layout.rank), p_start)
+}
+
+/// M_p/μ over this rank's elements (one 3×3 block each, [`pressure_mass`]), rows and
+/// columns in the pressure-only numbering of the `p` split.
+fn pressure_mass_matrix(comm: &SimpleCommunicator, problem: &FluidProblem) -> Result<Matrix> {
+    let layout = &problem.layout;
+    let (nu, p_start) = velocity_count_and_pressure_start(layout);
+    let np = layout.n_owned() - nu;
+    let p_first = layout.offset[layout.rank] + nu;
+    let mut mp = Matrix::new_aij(comm, np, &vec![3; np], &vec![0; np])?;
+    let inv_mu = 1.0 / problem.params.viscosity;
+    for e in &problem.elements {
+        let m = pressure_mass(&e.geom);
+        let rows: Vec<i32> = (0..3).map(|k| (e.cols[18 + k] as usize - p_first + p_start) as i32).collect();
+        let vals: Vec<f64> = m.iter().flatten().map(|v| v * inv_mu).collect();
+        mp.add_values(&rows, &rows, &vals)?;
+    }
+    mp.assemble()?;
+    Ok(mp)
+}
+
+/// If the options database chose `-pc_type fieldsplit`: the splits `u` (velocity dofs) and
+/// `p` (pressure dofs) and M_p/μ as the Schur-complement preconditioning matrix
+/// (`PC_FIELDSPLIT_SCHUR_PRE_USER`; the options can still choose another). Returns whether
+/// the PC is a fieldsplit.
+fn configure_fieldsplit(comm: &SimpleCommunicator, snes: &mut Snes<FluidProblem>) -> Result<bool> {
+    if snes.pc_type()? != "fieldsplit" {
+        return Ok(false);
+    }
+    let layout = &snes.problem().layout;
+    let (nu, _) = velocity_count_and_pressure_start(layout);
+    let first = layout.offset[layout.rank];
+    let u = IndexSet::stride(comm, nu, first, 1)?;
+    let p = IndexSet::stride(comm, layout.n_owned() - nu, first + nu, 1)?;
+    let mp = pressure_mass_matrix(comm, snes.problem())?;
+    Ok(snes.set_fieldsplit(&[("u", &u), ("p", &p)], Some(&mp))?)
+}
+
 impl FlowSolver {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
@@ -80,6 +134,7 @@ impl FlowSolver {
         let atol_step = (opts.step_tolerance * reference_norm).max(floor);
         snes.set_tolerances(atol_steady, 1e-12, 1e-10, 50)?;
         snes.set_from_options()?;
+        configure_fieldsplit(comm, &mut snes)?;
         let atol = if petsc.has_option("-snes_atol") { None } else { Some((atol_steady, atol_step)) };
         let x_prev = x.duplicate()?;
         let work = x.duplicate()?;

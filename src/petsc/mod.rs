@@ -7,6 +7,7 @@
 pub mod sys;
 
 mod error;
+mod is;
 mod ksp;
 mod matrix;
 mod snes;
@@ -16,6 +17,7 @@ mod vector;
 mod tests;
 
 pub use error::{PetscError, Result};
+pub use is::IndexSet;
 pub use ksp::Ksp;
 pub use matrix::Matrix;
 pub use snes::{NonlinearProblem, Snes, SolveReport};

@@ -8,7 +8,7 @@ use mpi::topology::SimpleCommunicator;
 
 use super::error::{check, set_first_message, ERR_USER};
 use super::ksp::{direct_lu, factor_state};
-use super::{petsc_alive, sys, Matrix, Result, Vector, PETSC_DEFAULT};
+use super::{c_string, petsc_alive, sys, IndexSet, Matrix, Result, Vector, PETSC_DEFAULT};
 
 /// Outcome of [`Snes::solve`]. Divergence is reported here, not as an error.
 #[derive(Debug, Clone, PartialEq)]
@@ -263,6 +263,60 @@ impl<P: NonlinearProblem> Snes<P> {
     pub fn jacobian_assemblies(&self) -> usize {
         // SAFETY: as in `problem`.
         unsafe { (*self.ctx).jacobian_assemblies }
+    }
+
+    /// The PC of the SNES's KSP (borrowed).
+    fn pc(&self) -> Result<sys::PC> {
+        let mut ksp: sys::KSP = std::ptr::null_mut();
+        let mut pc: sys::PC = std::ptr::null_mut();
+        // SAFETY: valid SNES; KSP and PC are borrowed from it.
+        unsafe {
+            check(sys::SNESGetKSP(self.raw, &mut ksp))?;
+            check(sys::KSPGetPC(ksp, &mut pc))?;
+        }
+        Ok(pc)
+    }
+
+    /// Type of the preconditioner of the linear solves (`"lu"`, `"fieldsplit"`, …; `""`
+    /// while none is set), as the options database left it after
+    /// [`Snes::set_from_options`].
+    pub fn pc_type(&self) -> Result<String> {
+        let pc = self.pc()?;
+        let mut t: sys::PCType = std::ptr::null();
+        // SAFETY: valid PC; the type name is owned by PETSc and copied at once.
+        check(unsafe { sys::PCGetType(pc, &mut t) })?;
+        if t.is_null() {
+            return Ok(String::new());
+        }
+        // SAFETY: a NUL-terminated name owned by PETSc, read before any other PETSc call.
+        Ok(unsafe { CStr::from_ptr(t) }.to_string_lossy().into_owned())
+    }
+
+    /// Hand a `PCFIELDSPLIT` its fields: `PCFieldSplitSetIS` for each `(name, is)` (the
+    /// sub-solvers get the options prefix `fieldsplit_<name>_`) and, with `schur_pre`, the
+    /// matrix that preconditions the Schur complement
+    /// (`PCFieldSplitSetSchurPre(pc, PC_FIELDSPLIT_SCHUR_PRE_USER, schur_pre)`; the PC keeps
+    /// a reference). `PCSetFromOptions` follows, so the options database still decides
+    /// (e.g. `-pc_fieldsplit_schur_precondition selfp` overrides the user matrix). Call after
+    /// [`Snes::set_from_options`]; returns false and does nothing for any other PC type.
+    pub fn set_fieldsplit(&mut self, splits: &[(&str, &IndexSet)], schur_pre: Option<&Matrix>) -> Result<bool> {
+        if self.pc_type()? != "fieldsplit" {
+            return Ok(false);
+        }
+        let pc = self.pc()?;
+        for (name, is) in splits {
+            let n = c_string(name)?;
+            // SAFETY: valid PC and IS; PETSc copies the name and references the IS.
+            check(unsafe { sys::PCFieldSplitSetIS(pc, n.as_ptr(), is.as_raw()) })?;
+        }
+        if let Some(m) = schur_pre {
+            let user = sys::PCFieldSplitSchurPreType::PC_FIELDSPLIT_SCHUR_PRE_USER;
+            // SAFETY: valid PC and matrix; PETSc references the matrix.
+            check(unsafe { sys::PCFieldSplitSetSchurPre(pc, user, m.as_raw()) })?;
+        }
+        // SAFETY: valid PC.
+        check(unsafe { sys::PCSetFromOptions(pc) })?;
+        Ok(true)
     }
 
     /// State of the LU factor matrix (`None` before the first factorisation or
