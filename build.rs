@@ -80,6 +80,12 @@ const FUNCTIONS: &[&str] = &[
     "PCSetType",
     "PCFactorSetMatSolverType",
     "PCFactorGetMatrix",
+    "PCGetType",
+    "PCSetFromOptions",
+    "PCFieldSplitSetIS",
+    "PCFieldSplitSetSchurPre",
+    "ISCreateStride",
+    "ISDestroy",
     "SNESCreate",
     "SNESDestroy",
     "SNESSetFunction",
@@ -97,7 +103,7 @@ const FUNCTIONS: &[&str] = &[
     "PetscLogStagePop",
 ];
 
-const TYPES: &[&str] = &["PetscErrorType", "MatInfo", "MatInfoType", "MatOption", "NormType"];
+const TYPES: &[&str] = &["PetscErrorType", "MatInfo", "MatInfoType", "MatOption", "NormType", "PCFieldSplitSchurPreType"];
 
 const VARS: &[&str] = &["SNESConvergedReasons"];
 

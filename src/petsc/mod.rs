@@ -7,6 +7,7 @@
 pub mod sys;
 
 mod error;
+mod is;
 mod ksp;
 pub mod log;
 mod matrix;
@@ -17,6 +18,7 @@ mod vector;
 mod tests;
 
 pub use error::{PetscError, Result};
+pub use is::IndexSet;
 pub use ksp::Ksp;
 pub use matrix::Matrix;
 pub use snes::{NonlinearProblem, Snes, SolveReport};
