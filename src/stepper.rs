@@ -193,13 +193,9 @@ pub fn local_error(prev: [f64; 2], cur: [f64; 2], new: [f64; 2]) -> f64 {
 
 /// Error control after an accepted step (Δt only doubles or halves, so the kept Jacobian is
 /// refactored only then): halve Δt when the local error exceeds τ or the membrane moved more
-/// than `max_displacement` element sizes; double it (up to the ceiling) when, [`GROW_AFTER`]
-/// steps after the last change, the error is known and below τ/8 (doubling a first-order step
+/// than `max_displacement` element sizes; double it (up to the ceiling) when, `grow_after` steps
+/// after the last change (each change refactors the kept Jacobian: Δt should not chatter), the error is known and below τ/8 (doubling a first-order step
 /// quadruples it) and the displacement below half its limit.
-/// Steps at one Δt before an error-controlled run doubles it: each change refactors the kept
-/// Jacobian, so Δt should not chatter.
-const GROW_AFTER: usize = 10;
-
 fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case::ErrorControl, clock: &mut Clock, point: [f64; 2], membrane: &MembraneReport) {
     // the estimate needs three points at the current Δt on one membrane grid: across a change
     // of Δt it would also see the jump of the O(Δt) coupling error, across a remeshing the
@@ -216,7 +212,7 @@ fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case:
     if (err.is_some_and(|e| e > ec.tolerance) || moved > ec.max_displacement) && 0.5 * clock.dt >= ctl.dt_min {
         clock.dt *= 0.5;
         clock.good = 0;
-    } else if err.is_some_and(|e| e < ec.tolerance / 8.0) && moved < 0.5 * ec.max_displacement && clock.good >= GROW_AFTER {
+    } else if err.is_some_and(|e| e < ec.tolerance / 8.0) && moved < 0.5 * ec.max_displacement && clock.good >= ec.grow_after {
         clock.dt = (2.0 * clock.dt).min(clock.ceiling).min(ec.dt_max);
         clock.good = 0;
     }

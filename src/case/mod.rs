@@ -131,6 +131,8 @@ pub struct ErrorControl {
     pub tolerance: f64,
     pub dt_max: f64,
     pub max_displacement: f64,
+    /// Steps at one Δt before it may double (`numerics.grow_after`).
+    pub grow_after: usize,
 }
 
 /// The numerical knobs of `[numerics]` (see [`schema::NumericsSection`] for their meaning).
@@ -144,6 +146,7 @@ pub struct Numerics {
     pub stability_factor: f64,
     pub startup_tolerance: f64,
     pub jump_band: f64,
+    pub grow_after: usize,
 }
 
 impl Default for Numerics {
@@ -157,6 +160,7 @@ impl Default for Numerics {
             stability_factor: 4.0,
             startup_tolerance: 1e-3,
             jump_band: 2.0,
+            grow_after: 10,
         }
     }
 }
@@ -493,7 +497,7 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         case.numerics = validate_numerics(n)?;
     }
     if let (Some(t), Some((dt, _))) = (&file.time, case.time) {
-        case.error_control = validate_error_control(t, dt)?;
+        case.error_control = validate_error_control(t, dt)?.map(|e| ErrorControl { grow_after: case.numerics.grow_after, ..e });
     }
     Ok(case)
 }
@@ -517,7 +521,7 @@ fn validate_error_control(t: &schema::TimeSection, dt: f64) -> Result<Option<Err
     if !(max_displacement > 0.0 && max_displacement <= 4.0) {
         return input(format!("time.max_displacement = {max_displacement}: element sizes per step; allowed (0, 4]"));
     }
-    Ok(Some(ErrorControl { tolerance, dt_max, max_displacement }))
+    Ok(Some(ErrorControl { tolerance, dt_max, max_displacement, grow_after: 10 }))
 }
 
 /// `[numerics]`: every knob within the range where it means something.
@@ -548,6 +552,7 @@ fn validate_numerics(n: &schema::NumericsSection) -> Result<Numerics> {
         stability_factor: real("stability_factor", n.stability_factor, d.stability_factor, 0.0, 100.0)?,
         startup_tolerance: real("startup_tolerance", n.startup_tolerance, d.startup_tolerance, 0.0, 0.5)?,
         jump_band: real("jump_band", n.jump_band, d.jump_band, 0.0, 100.0)?,
+        grow_after: count("grow_after", n.grow_after, d.grow_after, 2, 1_000_000)?,
     })
 }
 

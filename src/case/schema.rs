@@ -223,4 +223,7 @@ pub struct NumericsSection {
     /// Band around the membrane left out of the pressure jump, in element sizes (default 2).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub jump_band: Option<f64>,
+    /// Error-controlled Δt: steps at one Δt before it may double (default 10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grow_after: Option<i64>,
 }

@@ -9,10 +9,10 @@ use crate::membrane::folds::{first_crossing, repair_folds};
 use crate::membrane::forces::MembraneForces;
 use crate::membrane::metrics::{conserve_volume, conserve_volume_weighted, metrics, Measure, Metrics};
 use crate::membrane::remesh::{remesh, RemeshReport};
+use crate::membrane::banded::assemble_membrane_system;
 use crate::membrane::stiffness::{grid_mobility, stiffness};
 use crate::membrane::{Membrane, Topology};
 use crate::mesh::StructuredMesh;
-use crate::petsc::{Ksp, Matrix, Vector};
 use mpi::topology::SimpleCommunicator;
 
 /// The numerical knobs of the membrane stages (`[numerics]` of the case file).
@@ -253,44 +253,19 @@ impl CapsuleStage {
     }
 
     /// δ of (I + Δt M K) δ = −r: the 2n × 2n block-banded system (tridiagonal; pentadiagonal
-    /// with bending), the same on every rank, solved there with PETSc (LU, options prefix
-    /// `membrane_`); pinned rows are identity rows.
+    /// with bending; cyclic for a closed membrane), the same on every rank, solved there by a
+    /// banded LU with partial pivoting ([`crate::membrane::banded`], O(n)); pinned rows are
+    /// identity rows.
     fn solve_membrane_system(&self, mob: &[f64], dt: f64, residual: &[f64]) -> Result<Vec<f64>> {
         let n = self.membrane.n_points();
         let reach = self.forces.reach();
-        let self_comm = SimpleCommunicator::self_comm();
         let k = stiffness(&self.membrane, reach, |m| self.forces.forces(m));
-        let nnz = vec![2 * (2 * reach as i32 + 1); 2 * n];
-        let mut a = Matrix::new_aij(&self_comm, 2 * n, &nnz, &vec![0; 2 * n])?;
-        for b in &k {
-            for r in (0..2).filter(|&r| !self.pinned(b.row, r)) {
-                let row = [(2 * b.row + r) as i32];
-                let cols = [(2 * b.col) as i32, (2 * b.col + 1) as i32];
-                let mut v = [dt * mob[b.row] * b.block[r][0], dt * mob[b.row] * b.block[r][1]];
-                if b.row == b.col {
-                    v[r] += 1.0;
-                }
-                a.add_values(&row, &cols, &v)?;
-            }
-        }
-        for p in [0, n - 1] {
-            if self.pinned(p, 1) {
-                a.add_values(&[(2 * p + 1) as i32], &[(2 * p + 1) as i32], &[1.0])?;
-            }
-        }
-        a.assemble()?;
-        let mut rhs = Vector::new_mpi(&self_comm, 2 * n)?;
-        rhs.write(|r| {
-            for (ri, res) in r.iter_mut().zip(residual) {
-                *ri = -res;
-            }
-        })?;
-        let mut delta = rhs.duplicate()?;
-        let mut ksp = Ksp::new(&self_comm)?;
-        ksp.configure_direct_lu("membrane_")?;
-        ksp.set_operators(&a)?;
-        ksp.solve(&rhs, &mut delta)?;
-        Ok(delta.read(|d| d.to_vec())?)
+        let closed = self.membrane.topology == Topology::Closed;
+        let pinned: Vec<usize> = if closed { Vec::new() } else { vec![1, 2 * n - 1] };
+        let mut a = assemble_membrane_system(n, reach, closed, &k, dt, mob, &pinned);
+        let mut delta: Vec<f64> = residual.iter().map(|r| -r).collect();
+        a.solve(&mut delta).map_err(|e| Error::Solve(format!("semi-implicit membrane update: {e}")))?;
+        Ok(delta)
     }
 
     /// Cut grid-scale folds out of the membrane ([`crate::membrane::folds::repair_folds`],

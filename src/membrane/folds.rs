@@ -3,39 +3,10 @@
 
 use super::curve::{Membrane, Topology};
 
-/// The first pair of non-adjacent intersecting segments (i < j, smallest i then smallest j),
-/// if any. Segments (0, n − 1) of a closed curve are adjacent.
+/// The first pair of non-adjacent intersecting segments of `m` (i < j, smallest i then
+/// smallest j; see [`crate::membrane::crossing::first_crossing`]).
 pub fn first_crossing(m: &Membrane) -> Option<(usize, usize)> {
-    let n = m.n_segments();
-    let seg: Vec<([f64; 2], [f64; 2])> = (0..n)
-        .map(|e| {
-            let (a, b) = m.segment(e);
-            (m.points[a], m.points[b])
-        })
-        .collect();
-    for i in 0..n {
-        let (a, b) = seg[i];
-        let (xmin, xmax) = (a[0].min(b[0]), a[0].max(b[0]));
-        for (j, &(c, d)) in seg.iter().enumerate().skip(i + 2) {
-            if m.topology == Topology::Closed && i == 0 && j == n - 1 {
-                continue;
-            }
-            if c[0].max(d[0]) < xmin || c[0].min(d[0]) > xmax {
-                continue;
-            }
-            if segments_cross(a, b, c, d) {
-                return Some((i, j));
-            }
-        }
-    }
-    None
-}
-
-/// Whether segments ab and cd cross at an interior point of both.
-pub fn segments_cross(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> bool {
-    let o = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]);
-    let (d1, d2, d3, d4) = (o(c, d, a), o(c, d, b), o(a, b, c), o(a, b, d));
-    d1 * d2 < 0.0 && d3 * d4 < 0.0
+    super::crossing::first_crossing(&m.points, m.topology == Topology::Closed)
 }
 
 /// A crossing the repair cannot cut: segments i and j near `at`.
