@@ -301,19 +301,7 @@ mod tests {
     use super::*;
     use nalgebra::{DMatrix, DVector};
 
-    /// xorshift64*, uniform in [-1, 1).
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> f64 {
-            let mut x = self.0;
-            x ^= x >> 12;
-            x ^= x << 25;
-            x ^= x >> 27;
-            self.0 = x;
-            let v = x.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11;
-            (v as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
-        }
-    }
+    use crate::fem::testutil::Rng;
 
     fn cyclic(n: usize, p: usize, d: i64) -> usize {
         (p as i64 + d).rem_euclid(n as i64) as usize

@@ -122,19 +122,7 @@ mod tests {
         None
     }
 
-    /// xorshift64*, uniform in [-1, 1).
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> f64 {
-            let mut x = self.0;
-            x ^= x >> 12;
-            x ^= x << 25;
-            x ^= x >> 27;
-            self.0 = x;
-            let v = x.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11;
-            (v as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
-        }
-    }
+    use crate::fem::testutil::Rng;
 
     /// A wiggly curve r(φ) = 1 + Σ_k a_k sin(k φ + φ_k) (closed: φ ∈ [0, 2π); open: the
     /// upper half φ ∈ [0, π]) with `amp` setting how far it folds over, plus point noise.
