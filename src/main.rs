@@ -216,6 +216,9 @@ fn cmd_check(path: &Path, set: &[String], ranks: Option<usize>) -> i32 {
     match case::load(path, set).and_then(|c| case::check_ranks(&c, ranks).map(|_| c)) {
         Ok(c) => {
             print!("{}", describe(&c));
+            for w in case::warnings(&c) {
+                eprintln!("warning: {w}");
+            }
             0
         }
         Err(e) => {

@@ -254,3 +254,21 @@ fn check_agrees_with_run() {
     expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "numerics.max_fold=1"], 2, "numerics.max_fold = 1: allowed integers 2 to 64");
     expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "numerics.regrow_afterr=3"], 2, "regrow_afterr");
 }
+
+/// Without `capsule.points` the membrane gets the remeshing's spacing (half the element); a
+/// stiff capsule far denser than that is warned about, by `check` as by `run`.
+#[test]
+fn membrane_points_follow_the_mesh() {
+    let o = capflow(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "capsule.points=none"]);
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    assert_eq!(o.status.code(), Some(0), "{text}");
+    // π a / (0.5 min(Δx, H(x_c)/n_y)) + 1 = π · 3.5045e-4 / (0.5 · 5.3e-5) + 1 → 43
+    assert!(text.contains(", 43 points"), "{text}");
+    let args = ["check", &case("straight_capillary_coarse.toml"), "--set", "capsule.ca_s=0.005", "--set", "capsule.points=160", "--set", "mesh.nex=174", "--set", "mesh.ney=20"];
+    let o = capflow(1, &args);
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(0));
+    assert!(err.contains("warning: capsule.points = 160: a stiff capsule"), "{err}");
+    let o = capflow(1, &["check", &case("straight_capillary_coarse.toml"), "--set", "mesh.nex=174", "--set", "mesh.ney=20"]);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("warning"), "a soft capsule is not warned about");
+}

@@ -469,6 +469,9 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         numerics: Numerics::default(),
         error_control: None,
     };
+    if let Some(n) = &file.numerics {
+        case.numerics = validate_numerics(n)?;
+    }
     if let Some(c) = &file.capsule {
         case.capsule = Some(validate_capsule(&case, c)?);
     }
@@ -492,9 +495,6 @@ pub fn validate(file: CaseFile) -> Result<Case> {
     };
     if case.capsule.is_some() && case.time.is_none() {
         return input("[time] is missing: a capsule run is transient; give time.dt and time.t_end");
-    }
-    if let Some(n) = &file.numerics {
-        case.numerics = validate_numerics(n)?;
     }
     if let (Some(t), Some((dt, _))) = (&file.time, case.time) {
         case.error_control = validate_error_control(t, dt)?.map(|e| ErrorControl { grow_after: case.numerics.grow_after, ..e });
@@ -638,8 +638,8 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
     };
     let ca_s = if shear_modulus == 0.0 { f64::INFINITY } else { mu * case.speed / shear_modulus };
     let points = match c.points {
-        None => return input("capsule.points is missing: give the number of membrane points (≥ 16)"),
-        Some(n) if (16..=100_000).contains(&n) => n as usize,
+        None => None,
+        Some(n) if (16..=100_000).contains(&n) => Some(n as usize),
         Some(n) => return input(format!("capsule.points = {n}: too few or too many; allowed 16..=100000")),
     };
     let wall_contact = match c.wall_contact {
@@ -710,6 +710,8 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
             }
         }
     }
+    let rule = default_points(case, radius, center);
+    let points = points.unwrap_or(rule);
     Ok(CapsuleParams {
         radius,
         preinflation,
@@ -725,6 +727,47 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
         tension_field: c.tension_field.unwrap_or(false),
         bending,
     })
+}
+
+/// The default number of membrane points: the membrane's length (the half circle of the
+/// channel and capillary, the whole circle of the shear box) over `numerics.split_fraction`
+/// × h, h the smaller side of the element at the capsule centre — the spacing the remeshing
+/// keeps the membrane at, at least 16.
+pub fn default_points(case: &Case, radius: f64, center: [f64; 2]) -> usize {
+    let h = element_size(case, center[0]);
+    let (length, ends) = match case.scene {
+        Scene::ShearBox => (2.0 * std::f64::consts::PI * radius, 0.0),
+        _ => (std::f64::consts::PI * radius, 1.0),
+    };
+    ((length / (case.numerics.split_fraction * h)).ceil() + ends).max(16.0) as usize
+}
+
+/// The smaller side of the elements at x (m).
+fn element_size(case: &Case, x: f64) -> f64 {
+    let across = match case.scene {
+        Scene::ShearBox => case.length,
+        _ => case.wall(x),
+    };
+    (case.length / case.nex as f64).min(across / case.ney as f64)
+}
+
+/// Warnings a valid case deserves: a stiff capsule (Ca_s ≤ 0.01) whose membrane points are
+/// more than 1.5× denser than [`default_points`] (the straight capillary at 174×20, Skalak
+/// Ca_s = 0.005: 160 points, 1.8× the rule, cross themselves at t = 0.012 s at Re = 1; 60
+/// points, remeshed to 119, run through).
+pub fn warnings(case: &Case) -> Vec<String> {
+    let Some(c) = &case.capsule else { return Vec::new() };
+    let rule = default_points(case, c.radius, c.center);
+    if c.ca_s <= 0.01 && c.points as f64 > 1.5 * rule as f64 {
+        return vec![format!(
+            "capsule.points = {}: a stiff capsule (Ca_s = {}) with {:.1}× the points of the default rule ({rule}: a spacing of {} element sizes); dense stiff membranes cross themselves or leave the fluid at the throat: leave capsule.points out or give about {rule}",
+            c.points,
+            c.ca_s,
+            c.points as f64 / rule as f64,
+            case.numerics.split_fraction
+        )];
+    }
+    Vec::new()
 }
 
 /// Check that `dir` exists or can be created, and is writable.

@@ -96,6 +96,8 @@ pub struct CapsuleSection {
     pub center_x: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub center_y: Option<f64>,
+    /// Membrane points at t = 0 (default: the membrane length over `numerics.split_fraction`
+    /// × the element size at the capsule, the spacing the remeshing keeps).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub points: Option<i64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]

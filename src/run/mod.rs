@@ -118,6 +118,9 @@ fn announce(petsc: &Petsc, case: &Case, s: &Setup, out: &Path) -> Result<()> {
     if petsc.rank() != 0 {
         return Ok(());
     }
+    for w in case::warnings(case) {
+        eprintln!("warning: {w}");
+    }
     let text = toml::to_string(&case.file).map_err(|e| Error::Solve(format!("case.toml: {e}")))?;
     std::fs::write(out.join("case.toml"), text)
         .map_err(|e| Error::Input(format!("--out {}: cannot write case.toml: {e}", out.display())))?;
