@@ -18,4 +18,5 @@ pub mod output;
 pub mod petsc;
 pub mod run;
 pub mod stepper;
+pub mod sweep;
 pub mod verify;

@@ -61,6 +61,49 @@ enum Command {
         #[arg(last = true)]
         petsc: Vec<String>,
     },
+    /// Run a parameter sweep: one `capflow run` per point of SWEEP.toml (a base case, axes of
+    /// dotted keys), locally or as a SLURM job array; results in DIR/sweep.csv.
+    Sweep(SweepArgs),
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// Sweep file (TOML; README "Sweeps"); not with --collect.
+    #[arg(required_unless_present = "collect", conflicts_with = "collect")]
+    sweep: Option<PathBuf>,
+    /// Points run at once (default: cores / ranks).
+    #[arg(long, conflicts_with = "slurm")]
+    jobs: Option<usize>,
+    /// MPI ranks per point (`mpirun -n K` for K > 1).
+    #[arg(long, default_value_t = 1)]
+    ranks: usize,
+    /// Sweep directory (default out/sweeps/NAME, NAME the sweep file's stem).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Run the points that failed again.
+    #[arg(long)]
+    retry_failed: bool,
+    /// Only rebuild DIR/sweep.csv from the point directories.
+    #[arg(long, value_name = "DIR")]
+    collect: Option<PathBuf>,
+    /// Write DIR/sweep.sbatch (a job array, one task per point still to run) and submit it.
+    #[arg(long)]
+    slurm: bool,
+    /// SLURM partition.
+    #[arg(long, requires = "slurm")]
+    partition: Option<String>,
+    /// SLURM time limit per point, e.g. 2:00:00.
+    #[arg(long, requires = "slurm")]
+    time: Option<String>,
+    /// SLURM tasks per point (default: --ranks).
+    #[arg(long, requires = "slurm")]
+    ntasks: Option<usize>,
+    /// Only write DIR/sweep.sbatch.
+    #[arg(long, requires = "slurm")]
+    dry_run: bool,
+    /// Wait for the SLURM job to end (sbatch --wait), then collect.
+    #[arg(long, requires = "slurm", conflicts_with = "dry_run")]
+    wait: bool,
 }
 
 #[derive(clap::Args)]
@@ -118,8 +161,33 @@ fn main() {
         Some(Command::Bench { mesh, steps, dt, repeats, json, petsc }) => {
             cmd_bench(&mesh, steps, dt, repeats, json, &petsc)
         }
+        Some(Command::Sweep(a)) => cmd_sweep(a),
     };
     std::process::exit(code);
+}
+
+/// `capflow sweep`: hand the arguments to `capflow::sweep`.
+fn cmd_sweep(a: SweepArgs) -> i32 {
+    let slurm = a.slurm.then(|| capflow::sweep::slurm::Options {
+        partition: a.partition,
+        time: a.time,
+        ntasks: a.ntasks,
+        dry_run: a.dry_run,
+        wait: a.wait,
+    });
+    let req = capflow::sweep::Request {
+        sweep: a.sweep,
+        jobs: a.jobs,
+        ranks: a.ranks,
+        out: a.out,
+        retry_failed: a.retry_failed,
+        collect: a.collect,
+        slurm,
+    };
+    capflow::sweep::command(&req).unwrap_or_else(|e| {
+        eprintln!("{e}");
+        e.exit_code()
+    })
 }
 
 fn load_case(path: Option<&Path>, set: &[String]) -> Result<Case> {

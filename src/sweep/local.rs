@@ -1,0 +1,247 @@
+//! Running a sweep's points on this machine: one `capflow run` process per point (under
+//! `mpirun -n K` for K > 1), N at once, each in its own process group with its output in
+//! DIR/points/ID/run.log.
+//!
+//! SIGINT, SIGTERM and SIGHUP are blocked in every thread and taken by one thread with
+//! `sigwait`, so they arrive as events in the main loop: it sends SIGTERM to the process
+//! group of every running point (mpirun passes it on to its ranks), starts nothing more,
+//! waits for them (SIGKILL after `GRACE`, or at a second signal), writes sweep.csv and
+//! returns `Ended::Interrupted`. A stopped point gets no `exit.json`, so it runs again
+//! next time; finished points are never touched.
+
+use super::collect::{self, Counts};
+use super::point::{self, Marker};
+use super::spec::Sweep;
+use crate::error::{Error, Result};
+use nix::sys::signal::{killpg, SigSet, Signal};
+use nix::unistd::Pid;
+use std::collections::{BTreeMap, VecDeque};
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitStatus, Stdio};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::time::{Duration, Instant};
+
+/// How long stopped points get to exit after SIGTERM before SIGKILL.
+pub const GRACE: Duration = Duration::from_secs(10);
+
+/// How a local sweep ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Ended {
+    /// Every point it was to run has ended.
+    Completed(Counts),
+    /// Stopped by this signal; the points that were running run again next time.
+    Interrupted(Signal, Counts),
+}
+
+/// What happened, as the main loop sees it.
+enum Event {
+    /// The run of point `usize` ended (or could not start: the message).
+    Exited(usize, std::result::Result<ExitStatus, String>),
+    Signal(Signal),
+}
+
+/// A point whose process runs.
+struct Running {
+    /// Its process group (None: it could not start).
+    pid: Option<Pid>,
+    start: Instant,
+    /// SIGTERM sent by the sweep: the run ends without a marker.
+    stopped: bool,
+}
+
+/// Run the points `todo` (indices into `sweep.points`) with `jobs` at once on `ranks` ranks.
+pub fn run(sweep: &Sweep, dir: &Path, todo: &[usize], jobs: usize, ranks: usize) -> Result<Ended> {
+    let exe = std::env::current_exe().map_err(|e| Error::Input(format!("cannot find the capflow executable: {e}")))?;
+    let (tx, rx) = mpsc::channel();
+    watch_signals(tx.clone())?;
+    let mut queue: VecDeque<usize> = todo.iter().copied().collect();
+    let mut running: BTreeMap<usize, Running> = BTreeMap::new();
+    let mut progress = Progress { total: todo.len(), finished: 0, failed: 0, start: Instant::now() };
+    let mut stop: Option<(Signal, Instant)> = None;
+    loop {
+        while stop.is_none() && running.len() < jobs {
+            let Some(i) = queue.pop_front() else { break };
+            running.insert(i, launch(sweep, dir, &exe, i, ranks, &tx)?);
+        }
+        if running.is_empty() {
+            break;
+        }
+        match next_event(&rx, stop.map(|s| s.1)) {
+            Some(Event::Exited(i, status)) => {
+                let Some(r) = running.remove(&i) else { continue };
+                let id = &sweep.points[i].id;
+                if r.stopped {
+                    println!("stopped: {id} (runs again next time)");
+                    continue;
+                }
+                let m = Marker { exit: exit_code(&status), wall_s: r.start.elapsed().as_secs_f64(), ranks, runner: "local".into() };
+                let pdir = point::dir(dir, id);
+                if let Err(e) = m.write(&pdir) {
+                    eprintln!("warning: {}: cannot write {}: {e}; the point runs again next time", pdir.display(), point::MARKER);
+                }
+                progress.report(id, &pdir, &m, queue.len() + running.len());
+            }
+            Some(Event::Signal(sig)) if stop.is_none() => {
+                eprintln!(
+                    "{sig}: stopping {} running point(s); they run again next time, finished points are kept",
+                    running.len()
+                );
+                signal_all(&mut running, Signal::SIGTERM);
+                stop = Some((sig, Instant::now()));
+            }
+            _ => signal_all(&mut running, Signal::SIGKILL),
+        }
+    }
+    let counts = collect::write_csv(sweep, dir)?;
+    Ok(match stop {
+        Some((sig, _)) => Ended::Interrupted(sig, counts),
+        None => Ended::Completed(counts),
+    })
+}
+
+/// Block SIGINT, SIGTERM and SIGHUP here (threads started later inherit it; child processes
+/// do not: std resets the mask of a spawned process) and pass each on as an event.
+fn watch_signals(tx: Sender<Event>) -> Result<()> {
+    let mut set = SigSet::empty();
+    for s in [Signal::SIGINT, Signal::SIGTERM, Signal::SIGHUP] {
+        set.add(s);
+    }
+    set.thread_block().map_err(|e| Error::Input(format!("cannot block signals: {e}")))?;
+    std::thread::spawn(move || {
+        while let Ok(sig) = set.wait() {
+            if tx.send(Event::Signal(sig)).is_err() {
+                break;
+            }
+        }
+    });
+    Ok(())
+}
+
+/// The next event; while stopping, None once `GRACE` has passed since the stop.
+fn next_event(rx: &Receiver<Event>, stopping_since: Option<Instant>) -> Option<Event> {
+    match stopping_since {
+        None => rx.recv().ok(),
+        Some(t0) => match rx.recv_timeout(GRACE.saturating_sub(t0.elapsed())) {
+            Ok(e) => Some(e),
+            Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => None,
+        },
+    }
+}
+
+/// Send `sig` to the process group of every running point and mark them stopped.
+fn signal_all(running: &mut BTreeMap<usize, Running>, sig: Signal) {
+    for r in running.values_mut() {
+        r.stopped = true;
+        if let Some(pid) = r.pid {
+            let _ = killpg(pid, sig);
+        }
+    }
+}
+
+/// The exit code a marker records: the process's, 128 + N for signal N, 127 if it never ran.
+fn exit_code(status: &std::result::Result<ExitStatus, String>) -> i32 {
+    match status {
+        Ok(s) => s.code().unwrap_or_else(|| 128 + s.signal().unwrap_or(0)),
+        Err(_) => 127,
+    }
+}
+
+/// Start point `i` in a fresh directory, in its own process group; a waiter thread reports
+/// its end. A run that cannot start is reported at once (exit 127, the reason in run.log).
+fn launch(sweep: &Sweep, dir: &Path, exe: &Path, i: usize, ranks: usize, tx: &Sender<Event>) -> Result<Running> {
+    let pdir = point::dir(dir, &sweep.points[i].id);
+    let io_err = |e: std::io::Error| Error::Input(format!("{}: {e}", pdir.display()));
+    point::reset(&pdir).map_err(io_err)?;
+    let log = std::fs::File::create(pdir.join(point::LOG)).map_err(io_err)?;
+    let mut cmd = command(exe, dir, sweep, i, ranks);
+    cmd.stdin(Stdio::null()).stdout(log.try_clone().map_err(io_err)?).stderr(log).process_group(0);
+    let start = Instant::now();
+    match cmd.spawn() {
+        Ok(mut child) => {
+            let pid = Pid::from_raw(child.id() as i32);
+            let tx = tx.clone();
+            std::thread::spawn(move || {
+                let status = child.wait().map_err(|e| e.to_string());
+                let _ = tx.send(Event::Exited(i, status));
+            });
+            Ok(Running { pid: Some(pid), start, stopped: false })
+        }
+        Err(e) => {
+            let msg = format!("error: could not start {:?}: {e}", cmd.get_program());
+            let _ = std::fs::write(pdir.join(point::LOG), format!("{msg}\n"));
+            let _ = tx.send(Event::Exited(i, Err(msg)));
+            Ok(Running { pid: None, start, stopped: false })
+        }
+    }
+}
+
+/// `[mpirun -n K ...] capflow run DIR/base.toml --out DIR/points/ID --set ...` with the
+/// environment of scripts/env.sh.
+fn command(exe: &Path, dir: &Path, sweep: &Sweep, i: usize, ranks: usize) -> Command {
+    let launcher = super::launcher(ranks);
+    let mut cmd = match launcher.split_first() {
+        Some((prog, args)) => {
+            let mut c = Command::new(prog);
+            c.args(args).arg(exe);
+            c
+        }
+        None => Command::new(exe),
+    };
+    let p = &sweep.points[i];
+    cmd.arg("run").arg(dir.join(super::BASE)).arg("--out").arg(point::dir(dir, &p.id));
+    for s in sweep.sets(p) {
+        cmd.arg("--set").arg(s);
+    }
+    for (k, v) in super::run_env() {
+        cmd.env(k, v);
+    }
+    cmd
+}
+
+/// Progress lines: one per finished point, with the count and an estimate of the time left.
+struct Progress {
+    total: usize,
+    finished: usize,
+    failed: usize,
+    start: Instant,
+}
+
+impl Progress {
+    /// Print the line of a point that has ended; `left` points are queued or running.
+    fn report(&mut self, id: &str, pdir: &Path, m: &Marker, left: usize) {
+        self.finished += 1;
+        let what = if point::state(pdir) == point::State::Done(m.clone()) {
+            let f = point::read_json(&pdir.join("summary.json")).and_then(|s| s["mobility_f"].as_f64());
+            format!("done, f = {}", f.map_or("–".into(), |f| format!("{f:.6}")))
+        } else {
+            self.failed += 1;
+            format!("FAILED, exit {} ({})", m.exit, point::reason(pdir, m))
+        };
+        let eta = self.start.elapsed().as_secs_f64() / self.finished as f64 * left as f64;
+        println!(
+            "[{}/{}] {id}: {what}, {:.1} s | {} failed, {left} left, ETA {}",
+            self.finished,
+            self.total,
+            m.wall_s,
+            self.failed,
+            duration(eta)
+        );
+    }
+}
+
+/// Seconds as "42 s", "3 min 10 s" or "2 h 05 min".
+pub fn duration(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    match s {
+        0..=59 => format!("{s} s"),
+        60..=3599 => format!("{} min {} s", s / 60, s % 60),
+        _ => format!("{} h {:02} min", s / 3600, s % 3600 / 60),
+    }
+}
+
+/// Whether `prog` is an executable on PATH.
+pub fn on_path(prog: &str) -> Option<PathBuf> {
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path).map(|d| d.join(prog)).find(|p| p.is_file())
+}
