@@ -83,6 +83,9 @@ struct SweepArgs {
     /// Run the points that failed again.
     #[arg(long)]
     retry_failed: bool,
+    /// Override a case key for the points run now (not an axis), e.g. --set time.adaptive=true.
+    #[arg(long = "set", value_name = "KEY=VALUE", conflicts_with = "collect")]
+    set: Vec<String>,
     /// Only rebuild DIR/sweep.csv from the point directories.
     #[arg(long, value_name = "DIR")]
     collect: Option<PathBuf>,
@@ -181,6 +184,7 @@ fn cmd_sweep(a: SweepArgs) -> i32 {
         ranks: a.ranks,
         out: a.out,
         retry_failed: a.retry_failed,
+        sets: a.set,
         collect: a.collect,
         slurm,
     };

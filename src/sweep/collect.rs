@@ -30,11 +30,11 @@ use std::path::Path;
 pub const PEAK_PROMINENCE: f64 = 0.01;
 
 /// The columns after the axis columns, in order.
-pub const COLUMNS: [&str; 27] = [
+pub const COLUMNS: [&str; 28] = [
     "status", "exit", "reason", "mobility_f", "dp_peak_ratio", "t_dp_max", "dp_peak2_ratio", "t_dp_peak2",
     "dp_mean_passage_ratio", "t_passage", "passage_complete", "h_min", "h_min_over_hs", "h_min_throat",
     "h_min_after", "u_cg_max", "u_cg_max_over_v", "volume_change_max", "converged", "ended", "steps",
-    "t_final", "wall_s", "ranks", "dp_c", "runner", "dir",
+    "t_final", "wall_s", "ranks", "dp_c", "runner", "extra_sets", "dir",
 ];
 
 /// How many points are in each state.
@@ -81,9 +81,11 @@ fn csv_line(fields: &[String]) -> String {
     q.join(",") + "\n"
 }
 
-/// A number as CSV text (shortest round-trip form); empty when absent or not finite.
+/// A number as CSV text (shortest round-trip form, with an exponent below 1e-4); empty when
+/// absent or not finite.
 fn num(v: Option<f64>) -> String {
     match v {
+        Some(x) if x.is_finite() && x != 0.0 && (x.abs() < 1e-4 || x.abs() >= 1e15) => format!("{x:e}"),
         Some(x) if x.is_finite() => format!("{x}"),
         _ => String::new(),
     }
@@ -100,6 +102,7 @@ fn row(sweep: &Sweep, dir: &Path, p: &Point) -> Result<(Vec<String>, State)> {
         cells.insert("exit", m.exit.to_string());
         cells.insert("reason", point::reason(&pdir, m));
         cells.insert("runner", m.runner.clone());
+        cells.insert("extra_sets", m.sets.join(" "));
         cells.insert("wall_s", num(Some(m.wall_s)));
         cells.insert("ranks", m.ranks.to_string());
         let case = sweep.case(p)?;

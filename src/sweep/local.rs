@@ -2,18 +2,17 @@
 //! `mpirun -n K` for K > 1), N at once, each in its own process group with its output in
 //! DIR/points/ID/run.log.
 //!
-//! SIGINT, SIGTERM and SIGHUP are blocked in every thread and taken by one thread with
-//! `sigwait`, so they arrive as events in the main loop: it sends SIGTERM to the process
-//! group of every running point (mpirun passes it on to its ranks), starts nothing more,
-//! waits for them (SIGKILL after `GRACE`, or at a second signal), writes sweep.csv and
-//! returns `Ended::Interrupted`. A stopped point gets no `exit.json`, so it runs again
+//! SIGINT, SIGTERM and SIGHUP are caught and arrive as events in the main loop: it sends
+//! SIGTERM to the process group of every running point (mpirun passes it on to its ranks),
+//! starts nothing more, waits for them (SIGKILL after `GRACE`, or at a second signal),
+//! writes sweep.csv and returns `Ended::Interrupted`. A stopped point gets no `exit.json`, so it runs again
 //! next time; finished points are never touched.
 
 use super::collect::{self, Counts};
 use super::point::{self, Marker};
 use super::spec::Sweep;
 use crate::error::{Error, Result};
-use nix::sys::signal::{killpg, SigSet, Signal};
+use nix::sys::signal::{killpg, Signal};
 use nix::unistd::Pid;
 use std::collections::{BTreeMap, VecDeque};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
@@ -51,7 +50,8 @@ struct Running {
 }
 
 /// Run the points `todo` (indices into `sweep.points`) with `jobs` at once on `ranks` ranks.
-pub fn run(sweep: &Sweep, dir: &Path, todo: &[usize], jobs: usize, ranks: usize) -> Result<Ended> {
+/// `extra` are `--set` arguments added to every run (after the point's own).
+pub fn run(sweep: &Sweep, dir: &Path, todo: &[usize], jobs: usize, ranks: usize, extra: &[String]) -> Result<Ended> {
     let exe = std::env::current_exe().map_err(|e| Error::Input(format!("cannot find the capflow executable: {e}")))?;
     let (tx, rx) = mpsc::channel();
     watch_signals(tx.clone())?;
@@ -62,7 +62,7 @@ pub fn run(sweep: &Sweep, dir: &Path, todo: &[usize], jobs: usize, ranks: usize)
     loop {
         while stop.is_none() && running.len() < jobs {
             let Some(i) = queue.pop_front() else { break };
-            running.insert(i, launch(sweep, dir, &exe, i, ranks, &tx)?);
+            running.insert(i, launch(sweep, dir, &exe, (i, ranks, extra), &tx)?);
         }
         if running.is_empty() {
             break;
@@ -75,7 +75,8 @@ pub fn run(sweep: &Sweep, dir: &Path, todo: &[usize], jobs: usize, ranks: usize)
                     println!("stopped: {id} (runs again next time)");
                     continue;
                 }
-                let m = Marker { exit: exit_code(&status), wall_s: r.start.elapsed().as_secs_f64(), ranks, runner: "local".into() };
+                let wall_s = r.start.elapsed().as_secs_f64();
+                let m = Marker { exit: exit_code(&status), wall_s, ranks, runner: "local".into(), sets: extra.to_vec() };
                 let pdir = point::dir(dir, id);
                 if let Err(e) = m.write(&pdir) {
                     eprintln!("warning: {}: cannot write {}: {e}; the point runs again next time", pdir.display(), point::MARKER);
@@ -100,16 +101,16 @@ pub fn run(sweep: &Sweep, dir: &Path, todo: &[usize], jobs: usize, ranks: usize)
     })
 }
 
-/// Block SIGINT, SIGTERM and SIGHUP here (threads started later inherit it; child processes
-/// do not: std resets the mask of a spawned process) and pass each on as an event.
+/// Take SIGINT, SIGTERM and SIGHUP (signal-hook's handler and a thread that passes each on
+/// as an event). A handler, unlike a blocked mask, is not inherited: the runs start with the
+/// default dispositions.
 fn watch_signals(tx: Sender<Event>) -> Result<()> {
-    let mut set = SigSet::empty();
-    for s in [Signal::SIGINT, Signal::SIGTERM, Signal::SIGHUP] {
-        set.add(s);
-    }
-    set.thread_block().map_err(|e| Error::Input(format!("cannot block signals: {e}")))?;
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])
+        .map_err(|e| Error::Input(format!("cannot install the signal handlers: {e}")))?;
     std::thread::spawn(move || {
-        while let Ok(sig) = set.wait() {
+        for sig in signals.forever() {
+            let sig = Signal::try_from(sig).unwrap_or(Signal::SIGTERM);
             if tx.send(Event::Signal(sig)).is_err() {
                 break;
             }
@@ -149,12 +150,13 @@ fn exit_code(status: &std::result::Result<ExitStatus, String>) -> i32 {
 
 /// Start point `i` in a fresh directory, in its own process group; a waiter thread reports
 /// its end. A run that cannot start is reported at once (exit 127, the reason in run.log).
-fn launch(sweep: &Sweep, dir: &Path, exe: &Path, i: usize, ranks: usize, tx: &Sender<Event>) -> Result<Running> {
+fn launch(sweep: &Sweep, dir: &Path, exe: &Path, what: (usize, usize, &[String]), tx: &Sender<Event>) -> Result<Running> {
+    let (i, ranks, extra) = what;
     let pdir = point::dir(dir, &sweep.points[i].id);
     let io_err = |e: std::io::Error| Error::Input(format!("{}: {e}", pdir.display()));
     point::reset(&pdir).map_err(io_err)?;
     let log = std::fs::File::create(pdir.join(point::LOG)).map_err(io_err)?;
-    let mut cmd = command(exe, dir, sweep, i, ranks);
+    let mut cmd = command(exe, dir, sweep, (i, ranks, extra));
     cmd.stdin(Stdio::null()).stdout(log.try_clone().map_err(io_err)?).stderr(log).process_group(0);
     let start = Instant::now();
     match cmd.spawn() {
@@ -176,9 +178,11 @@ fn launch(sweep: &Sweep, dir: &Path, exe: &Path, i: usize, ranks: usize, tx: &Se
     }
 }
 
-/// `[mpirun -n K ...] capflow run DIR/base.toml --out DIR/points/ID --set ...` with the
+/// `[mpirun -n K ...] capflow run DIR/base.toml --out DIR/points/ID --set ...` (the point's
+/// values, then `extra`) with the
 /// environment of scripts/env.sh.
-fn command(exe: &Path, dir: &Path, sweep: &Sweep, i: usize, ranks: usize) -> Command {
+fn command(exe: &Path, dir: &Path, sweep: &Sweep, what: (usize, usize, &[String])) -> Command {
+    let (i, ranks, extra) = what;
     let launcher = super::launcher(ranks);
     let mut cmd = match launcher.split_first() {
         Some((prog, args)) => {
@@ -190,7 +194,7 @@ fn command(exe: &Path, dir: &Path, sweep: &Sweep, i: usize, ranks: usize) -> Com
     };
     let p = &sweep.points[i];
     cmd.arg("run").arg(dir.join(super::BASE)).arg("--out").arg(point::dir(dir, &p.id));
-    for s in sweep.sets(p) {
+    for s in sweep.sets(p).iter().chain(extra) {
         cmd.arg("--set").arg(s);
     }
     for (k, v) in super::run_env() {

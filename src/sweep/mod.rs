@@ -45,6 +45,9 @@ pub struct Request {
     pub out: Option<PathBuf>,
     /// Rerun the points that failed.
     pub retry_failed: bool,
+    /// `--set KEY=VALUE` for the points run now (not an axis key), e.g. time.adaptive=true
+    /// for a retry; recorded in each point's exit.json and sweep.csv's `extra_sets`.
+    pub sets: Vec<String>,
     /// Only rebuild DIR/sweep.csv.
     pub collect: Option<PathBuf>,
     /// Submit to SLURM instead of running here.
@@ -71,6 +74,7 @@ pub fn command(req: &Request) -> Result<i32> {
     }
     prepare(&sweep, &dir)?;
     let plan = Plan::new(&sweep, &dir, req.retry_failed);
+    check_extra_sets(&sweep, &plan, &req.sets)?;
     println!(
         "sweep {}: {} points ({} done, {} failed{}), {} to run, in {}",
         sweep.name,
@@ -82,7 +86,7 @@ pub fn command(req: &Request) -> Result<i32> {
         dir.display()
     );
     match &req.slurm {
-        Some(o) => slurm::submit(&sweep, &dir, &plan.todo, req.ranks, o),
+        Some(o) => slurm::submit(&sweep, &dir, (&plan.todo, req.ranks, &req.sets), o),
         None => run_here(&sweep, &dir, &plan, req),
     }
 }
@@ -94,13 +98,31 @@ fn run_here(sweep: &Sweep, dir: &Path, plan: &Plan, req: &Request) -> Result<i32
     if !plan.todo.is_empty() {
         println!("running {} point(s), {jobs} at a time, {} rank(s) each", plan.todo.len(), req.ranks);
     }
-    let ended = local::run(sweep, dir, &plan.todo, jobs, req.ranks)?;
+    let ended = local::run(sweep, dir, &plan.todo, jobs, req.ranks, &req.sets)?;
     let (counts, code) = match ended {
         local::Ended::Completed(c) => (c, if c.failed > 0 { 3 } else { 0 }),
         local::Ended::Interrupted(sig, c) => (c, 128 + sig as i32),
     };
     report(dir, &counts);
     Ok(code)
+}
+
+/// `--set` for the points run now: never an axis key, and every such point must still be a
+/// valid case with it.
+fn check_extra_sets(sweep: &Sweep, plan: &Plan, sets: &[String]) -> Result<()> {
+    for s in sets {
+        let key = s.split_once('=').map_or(s.as_str(), |(k, _)| k.trim());
+        if sweep.axes.iter().any(|a| a == key) {
+            return input(format!("--set {s}: {key} is an axis of this sweep; change the sweep file instead"));
+        }
+    }
+    for &i in &plan.todo {
+        let p = &sweep.points[i];
+        let all: Vec<String> = sweep.sets(p).into_iter().chain(sets.iter().cloned()).collect();
+        crate::case::from_str(&sweep.base_text(), &sweep.base.display().to_string(), &all)
+            .map_err(|e| Error::Input(format!("point {} with --set {}: {}", sweep.describe(p), sets.join(" --set "), e.to_string().trim_start_matches("error: "))))?;
+    }
+    Ok(())
 }
 
 /// The closing line: how many points are in each state, and where the table is.

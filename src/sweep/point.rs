@@ -54,12 +54,14 @@ pub struct Marker {
     pub ranks: usize,
     /// "local" or "slurm".
     pub runner: String,
+    /// The `--set` arguments given to this run besides the point's own (e.g. a retry's).
+    pub sets: Vec<String>,
 }
 
 impl Marker {
     /// The marker as JSON.
     pub fn to_json(&self) -> Value {
-        json!({"exit": self.exit, "wall_s": self.wall_s, "ranks": self.ranks, "runner": self.runner})
+        json!({"exit": self.exit, "wall_s": self.wall_s, "ranks": self.ranks, "runner": self.runner, "sets": self.sets})
     }
 
     /// Write DIR/points/ID/exit.json atomically.
@@ -122,6 +124,7 @@ fn read_marker(point_dir: &Path) -> Option<Marker> {
         wall_s: v["wall_s"].as_f64().unwrap_or(f64::NAN),
         ranks: v["ranks"].as_u64().unwrap_or(1) as usize,
         runner: v["runner"].as_str().unwrap_or("").to_string(),
+        sets: v["sets"].as_array().map(|a| a.iter().filter_map(|s| s.as_str().map(String::from)).collect()).unwrap_or_default(),
     })
 }
 
@@ -176,7 +179,7 @@ mod tests {
         let d = std::env::temp_dir().join(format!("capflow-point-{}", std::process::id()));
         reset(&d).unwrap();
         assert_eq!(state(&d), State::Incomplete);
-        let m = Marker { exit: 3, wall_s: 1.5, ranks: 2, runner: "local".into() };
+        let m = Marker { exit: 3, wall_s: 1.5, ranks: 2, runner: "local".into(), sets: vec!["time.adaptive=true".into()] };
         m.write(&d).unwrap();
         assert_eq!(state(&d), State::Failed(m.clone()));
         std::fs::write(d.join(LOG), "step 1\nsolver failure: step 5: membrane left\n").unwrap();

@@ -37,7 +37,9 @@ pub struct Options {
 }
 
 /// Write DIR/sweep.sbatch for the points `todo` and submit it (unless a dry run).
-pub fn submit(sweep: &Sweep, dir: &Path, todo: &[usize], ranks: usize, o: &Options) -> Result<i32> {
+/// `what` = (the points' indices, ranks per point, extra `--set` arguments for them).
+pub fn submit(sweep: &Sweep, dir: &Path, what: (&[usize], usize, &[String]), o: &Options) -> Result<i32> {
+    let (todo, ranks, extra) = what;
     let ntasks = check_options(o, ranks)?;
     if todo.is_empty() {
         println!("nothing to submit: every point has finished or failed");
@@ -45,7 +47,7 @@ pub fn submit(sweep: &Sweep, dir: &Path, todo: &[usize], ranks: usize, o: &Optio
         return Ok(0);
     }
     let exe = std::env::current_exe().map_err(|e| Error::Input(format!("cannot find the capflow executable: {e}")))?;
-    let text = script(sweep, dir, todo, ranks, ntasks, o, &exe)?;
+    let text = script(sweep, dir, (todo, ranks, extra), (ntasks, o), &exe)?;
     let path = dir.join(SCRIPT);
     std::fs::write(&path, text).map_err(|e| Error::Input(format!("cannot write {}: {e}", path.display())))?;
     if o.dry_run {
@@ -112,7 +114,8 @@ pub fn array_spec(todo: &[usize]) -> String {
 }
 
 /// The job script (see the module documentation).
-fn script(sweep: &Sweep, dir: &Path, todo: &[usize], ranks: usize, ntasks: usize, o: &Options, exe: &Path) -> Result<String> {
+fn script(sweep: &Sweep, dir: &Path, what: (&[usize], usize, &[String]), slurm: (usize, &Options), exe: &Path) -> Result<String> {
+    let ((todo, ranks, extra), (ntasks, o)) = (what, slurm);
     let name: String = sweep.name.chars().map(|c| if c.is_ascii_alphanumeric() || "_.-".contains(c) { c } else { '_' }).collect();
     let mut s = format!(
         "#!/bin/bash\n# capflow sweep {name} (capflow {}): one array task per point still to run.\n\
@@ -131,6 +134,8 @@ fn script(sweep: &Sweep, dir: &Path, todo: &[usize], ranks: usize, ntasks: usize
     s += &format!("set -u\nexport LC_ALL=C\nsweep_dir={}\ncapflow={}\nranks={ranks}\n", quote_path(dir)?, quote_path(exe)?);
     let launch: Vec<String> = super::launcher(ranks).iter().map(|a| quote(a)).collect();
     s += &format!("launch=({})\n", launch.join(" "));
+    let extra_args: Vec<String> = extra.iter().map(|a| format!("--set {}", quote(a))).collect();
+    s += &format!("extra=({})\nextra_json={}\n", extra_args.join(" "), quote(&serde_json::json!(extra).to_string()));
     s += "case \"${SLURM_ARRAY_TASK_ID:-}\" in\n";
     for &i in todo {
         let p = &sweep.points[i];
@@ -151,11 +156,11 @@ export OMP_NUM_THREADS="${{OMP_NUM_THREADS:-1}}" OPENBLAS_NUM_THREADS="${{OPENBL
 export HDF5_USE_FILE_LOCKING="${{HDF5_USE_FILE_LOCKING:-FALSE}}"
 if [ "$(id -u)" = 0 ]; then export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1; fi
 start=$EPOCHREALTIME
-"${{launch[@]}}" "$capflow" run "$sweep_dir/{base}" --out "$point" "${{sets[@]}}" >"$point/{log}" 2>&1
+"${{launch[@]}}" "$capflow" run "$sweep_dir/{base}" --out "$point" "${{sets[@]}}" "${{extra[@]}}" >"$point/{log}" 2>&1
 code=$?
 wall=$(awk -v a="$start" -v b="$EPOCHREALTIME" 'BEGIN {{ printf "%.3f", b - a }}')
-printf '{{"exit": %d, "wall_s": %s, "ranks": %d, "runner": "slurm", "job": "%s_%s"}}\n' \
-    "$code" "$wall" "$ranks" "${{SLURM_ARRAY_JOB_ID:-}}" "${{SLURM_ARRAY_TASK_ID:-}}" >"$point/{marker}.tmp" &&
+printf '{{"exit": %d, "wall_s": %s, "ranks": %d, "runner": "slurm", "sets": %s, "job": "%s_%s"}}\n' \
+    "$code" "$wall" "$ranks" "$extra_json" "${{SLURM_ARRAY_JOB_ID:-}}" "${{SLURM_ARRAY_TASK_ID:-}}" >"$point/{marker}.tmp" &&
     mv -f -- "$point/{marker}.tmp" "$point/{marker}"
 exit "$code"
 "#,
