@@ -5,7 +5,7 @@
 # directory, on free ports, so it neither needs nor touches a system-wide SLURM or munge.
 #
 #   scripts/slurm_cluster.sh start DIR    # start munged, slurmctld, slurmd; wait for the node
-#   scripts/slurm_cluster.sh stop DIR     # stop the three daemons by their pid files
+#   scripts/slurm_cluster.sh stop DIR     # cancel its jobs, stop the daemons by their pid files
 #   export SLURM_CONF=DIR/slurm.conf      # then sbatch, squeue, sinfo use this cluster
 #
 # `start` prints the SLURM_CONF line; on any failure it stops what it started and prints the
@@ -52,7 +52,19 @@ stop_pidfile() {
     rm -f "$f"
 }
 
+# Cancel this cluster's jobs and wait (up to 20 s) until they have left the queue.
+cancel_jobs() {
+    [[ -s $dir/slurmctld.pid && -f $dir/slurm.conf ]] || return 0
+    kill -0 "$(cat "$dir/slurmctld.pid")" 2>/dev/null || return 0
+    SLURM_CONF="$dir/slurm.conf" scancel --quiet --user="$(id -un)" 2>/dev/null || true
+    for _ in $(seq 100); do
+        [[ -z $(SLURM_CONF="$dir/slurm.conf" squeue -h -o %i 2>/dev/null) ]] && return 0
+        sleep 0.2
+    done
+}
+
 stop_all() {
+    cancel_jobs
     stop_pidfile "$dir/slurmd.pid"
     stop_pidfile "$dir/slurmctld.pid"
     stop_pidfile "$dir/munge/munged.pid"

@@ -3,7 +3,8 @@
 //! file and a rename), so it is idempotent: the same point directories give the same bytes.
 //!
 //! What the summary does not hold is derived from `series.csv`, whose columns are read by
-//! name (L is the channel length, Hs the inlet half height, V̄ the mean inlet speed):
+//! name (L is the channel length, Hs the inlet half height or radius, V̄ the mean inlet speed;
+//! `h_min_over_hs` = h_min/Hs, `u_cg_max_over_v` = u_cg_max/V̄, `inlet_half_height` = Hs):
 //! - **second peak** (`dp_peak2_ratio`, `t_dp_peak2`): the highest ΔP/ΔPc after the global
 //!   maximum (at the summary's `t_dp_max`) that rises at least `PEAK_PROMINENCE` (0.01 ΔPc)
 //!   above the lowest value between the two; empty when ΔP only falls after its maximum.
@@ -30,11 +31,11 @@ use std::path::Path;
 pub const PEAK_PROMINENCE: f64 = 0.01;
 
 /// The columns after the axis columns, in order.
-pub const COLUMNS: [&str; 28] = [
+pub const COLUMNS: [&str; 29] = [
     "status", "exit", "reason", "mobility_f", "dp_peak_ratio", "t_dp_max", "dp_peak2_ratio", "t_dp_peak2",
     "dp_mean_passage_ratio", "t_passage", "passage_complete", "h_min", "h_min_over_hs", "h_min_throat",
     "h_min_after", "u_cg_max", "u_cg_max_over_v", "volume_change_max", "converged", "ended", "steps",
-    "t_final", "wall_s", "ranks", "dp_c", "runner", "extra_sets", "dir",
+    "t_final", "wall_s", "ranks", "dp_c", "inlet_half_height", "runner", "extra_sets", "dir",
 ];
 
 /// How many points are in each state.
@@ -140,6 +141,7 @@ fn summary_cells(s: &Value, case: &crate::case::Case, cells: &mut HashMap<&'stat
     cells.insert("t_dp_max", num(f("t_dp_max")));
     cells.insert("h_min", num(f("h_min")));
     cells.insert("h_min_over_hs", num(ratio(f("h_min"), case.half_height)));
+    cells.insert("inlet_half_height", num(Some(case.half_height)));
     cells.insert("u_cg_max", num(f("u_cg_max")));
     cells.insert("u_cg_max_over_v", num(ratio(f("u_cg_max"), case.velocity_scale())));
     cells.insert("volume_change_max", num(f("volume_change_max")));

@@ -72,9 +72,9 @@ pub fn command(req: &Request) -> Result<i32> {
     if req.ranks > 1 && req.slurm.is_none() && local::on_path("mpirun").is_none() {
         return input(format!("--ranks {}: mpirun is not on PATH (apt-get install openmpi-bin)", req.ranks));
     }
+    check_extra_sets(&sweep, &req.sets)?;
     prepare(&sweep, &dir)?;
     let plan = Plan::new(&sweep, &dir, req.retry_failed);
-    check_extra_sets(&sweep, &plan, &req.sets)?;
     println!(
         "sweep {}: {} points ({} done, {} failed{}), {} to run, in {}",
         sweep.name,
@@ -96,7 +96,7 @@ fn run_here(sweep: &Sweep, dir: &Path, plan: &Plan, req: &Request) -> Result<i32
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = req.jobs.unwrap_or((cores / req.ranks).max(1));
     if !plan.todo.is_empty() {
-        println!("running {} point(s), {jobs} at a time, {} rank(s) each", plan.todo.len(), req.ranks);
+        println!("running {} point(s), {} at a time, {} rank(s) each", plan.todo.len(), jobs.min(plan.todo.len()), req.ranks);
     }
     let ended = local::run(sweep, dir, &plan.todo, jobs, req.ranks, &req.sets)?;
     let (counts, code) = match ended {
@@ -107,17 +107,19 @@ fn run_here(sweep: &Sweep, dir: &Path, plan: &Plan, req: &Request) -> Result<i32
     Ok(code)
 }
 
-/// `--set` for the points run now: never an axis key, and every such point must still be a
-/// valid case with it.
-fn check_extra_sets(sweep: &Sweep, plan: &Plan, sets: &[String]) -> Result<()> {
+/// `--set` for the points run now: never an axis key, and every point must still be a valid
+/// case with it.
+fn check_extra_sets(sweep: &Sweep, sets: &[String]) -> Result<()> {
+    if sets.is_empty() {
+        return Ok(());
+    }
     for s in sets {
         let key = s.split_once('=').map_or(s.as_str(), |(k, _)| k.trim());
         if sweep.axes.iter().any(|a| a == key) {
             return input(format!("--set {s}: {key} is an axis of this sweep; change the sweep file instead"));
         }
     }
-    for &i in &plan.todo {
-        let p = &sweep.points[i];
+    for p in &sweep.points {
         let all: Vec<String> = sweep.sets(p).into_iter().chain(sets.iter().cloned()).collect();
         crate::case::from_str(&sweep.base_text(), &sweep.base.display().to_string(), &all)
             .map_err(|e| Error::Input(format!("point {} with --set {}: {}", sweep.describe(p), sets.join(" --set "), e.to_string().trim_start_matches("error: "))))?;
