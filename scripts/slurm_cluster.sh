@@ -73,7 +73,9 @@ stop_all() {
 write_conf() {
     local host cpus mem user ctld_port slurmd_port
     host=$(hostname -s)
-    cpus=$(nproc)
+    # slurmd -C: what the node has (nproc would honour OMP_NUM_THREADS)
+    cpus=$(slurmd -C | sed -n 's/.* CPUs=\([0-9]*\).*/\1/p')
+    [[ -n $cpus ]] || cpus=$(getconf _NPROCESSORS_ONLN)
     mem=$(( $(awk '/MemTotal/ {print int($2 / 1024)}' /proc/meminfo) / 2 ))
     user=$(id -un)
     ctld_port=$(free_port)

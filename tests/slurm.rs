@@ -1,8 +1,8 @@
 //! `capflow sweep --slurm` on a real SLURM (issue 13): scripts/slurm_cluster.sh starts a
 //! one-node cluster (munged, slurmctld, slurmd on 127.0.0.1, all state under
 //! target/test-out/slurm_cluster) and the `Cluster` guard stops it on every path. The
-//! 2-point capillary quick sweep (Hooke, Skalak), from a directory whose name has spaces and
-//! quotes, runs locally (serial) and as a SLURM job array (`mpirun -n 2` in each task's
+//! 2-point capillary quick sweep (Hooke, Skalak; to t = 0.55 s, past both peaks), from a
+//! directory whose name has spaces and quotes, runs locally (serial) and as a SLURM job array (`mpirun -n 2` in each task's
 //! allocation); the collected tables agree. A resubmission submits nothing; a dry run after
 //! one point lost its marker writes an array of that point alone.
 //!
@@ -46,6 +46,25 @@ impl Cluster {
     }
 }
 
+/// Why jobs wait that never passes on this cluster: `squeue`'s reason for a job that can
+/// never start.
+const STUCK: [&str; 9] = [
+    "PartitionConfig", "PartitionNodeLimit", "PartitionTimeLimit", "ReqNodeNotAvail", "BadConstraints",
+    "JobHeldAdmin", "JobHeldUser", "DependencyNeverSatisfied", "NodeDown",
+];
+
+/// What makes the cluster unable to run the sweep, if anything: a node down or drained, or a
+/// job that waits for a reason that never passes.
+fn trouble(conf: &Path) -> Option<String> {
+    let state = node_state(conf);
+    if ["down", "drain", "fail"].iter().any(|s| state.contains(s)) {
+        return Some(format!("node {state}"));
+    }
+    let out = Command::new("squeue").args(["-h", "-o", "%i %r"]).env("SLURM_CONF", conf).output().ok()?;
+    let queue = String::from_utf8_lossy(&out.stdout).to_string();
+    queue.lines().find(|l| STUCK.iter().any(|r| l.contains(r))).map(|l| format!("job waits forever: {l}"))
+}
+
 /// `sinfo`'s node state on the cluster of `conf`.
 fn node_state(conf: &Path) -> String {
     let out = Command::new("sinfo").args(["-h", "-o", "%T"]).env("SLURM_CONF", conf).output();
@@ -58,17 +77,16 @@ impl Drop for Cluster {
     }
 }
 
-/// Run `capflow sweep ARGS` against the cluster while a watchdog checks the node: a node
-/// that goes down or drained ends the sweep (its process group) with the state recorded.
+/// Run `capflow sweep ARGS` against the cluster while a watchdog checks it: `trouble` ends
+/// the sweep (its process group, sbatch included) with the reason recorded.
 fn sweep_on(cluster: &Cluster, args: &[&str]) -> (sweeptest::Output, Option<String>) {
     let p = Proc::start_env(&common::bin(), &[&["sweep"], args].concat(), &[("SLURM_CONF", cluster.conf.as_path())]);
     let (done, bad) = (Arc::new(AtomicBool::new(false)), Arc::new(Mutex::new(None)));
     let (d, b, pid, conf) = (done.clone(), bad.clone(), p.pid(), cluster.conf.clone());
     let watchdog = std::thread::spawn(move || {
         while !d.load(Ordering::SeqCst) {
-            let state = node_state(&conf);
-            if ["down", "drain", "fail"].iter().any(|s| state.contains(s)) {
-                *b.lock().unwrap() = Some(state);
+            if let Some(t) = trouble(&conf) {
+                *b.lock().unwrap() = Some(t);
                 let _ = nix::sys::signal::killpg(pid, nix::sys::signal::Signal::SIGKILL);
                 break;
             }
@@ -88,7 +106,8 @@ fn weird_sweep(dir: &Path) -> PathBuf {
     std::fs::copy(common::root().join("cases/constricted_capillary_coarse.toml"), dir.join("base 'cap'.toml")).unwrap();
     let text = std::fs::read_to_string(common::root().join("sweeps/capillary_quick.toml")).unwrap();
     let text = text.replace("base = \"../cases/constricted_capillary_coarse.toml\"", "base = \"base 'cap'.toml\"");
-    assert!(text.contains("base 'cap'.toml"));
+    let text = text.replace("\"time.t_end\" = 1.0", "\"time.t_end\" = 0.55");
+    assert!(text.contains("base 'cap'.toml") && text.contains("= 0.55"), "{text}");
     std::fs::write(dir.join("quick sweep.toml"), text).unwrap();
     dir.join("quick sweep.toml")
 }
@@ -108,7 +127,7 @@ fn a_sweep_on_slurm_equals_the_local_sweep() {
     let l = capflow_sweep(&[s, "--jobs", "2", "--out", local.to_str().unwrap()]);
     assert_eq!(l.code, 0, "{}{}", l.stdout, l.stderr);
     let (r, bad) = sweep_on(&cluster, &[s, "--out", on_slurm.to_str().unwrap(), "--slurm", "--ranks", "2", "--wait"]);
-    assert!(bad.is_none(), "the node went {bad:?}\n{}", cluster.logs());
+    assert!(bad.is_none(), "the cluster cannot run the sweep: {bad:?}\n{}", cluster.logs());
     assert_eq!(r.code, 0, "{}{}\n{}", r.stdout, r.stderr, cluster.logs());
     let script = std::fs::read_to_string(on_slurm.join("sweep.sbatch")).unwrap();
     assert!(script.contains("#SBATCH --array=0-1\n") && script.contains("#SBATCH --ntasks=2\n"), "{script}");
@@ -118,7 +137,7 @@ fn a_sweep_on_slurm_equals_the_local_sweep() {
     assert_eq!(a.len(), 2);
     for (id, row) in &a {
         assert_eq!((row["status"].as_str(), row["runner"].as_str(), row["ranks"].as_str()), ("done", "slurm", "2"), "{id}: {row:?}");
-        for col in ["mobility_f", "dp_peak_ratio", "dp_peak2_ratio", "dp_mean_passage_ratio", "u_cg_max"] {
+        for col in ["mobility_f", "dp_peak_ratio", "t_dp_max", "h_min", "u_cg_max", "t_final"] {
             let (x, y): (f64, f64) = (row[col].parse().unwrap(), b[id][col].parse().unwrap());
             assert!(((x - y) / y).abs() < 1e-6, "{id}: {col} = {x} on SLURM (2 ranks), {y} locally");
         }

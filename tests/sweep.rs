@@ -49,7 +49,9 @@ fn quick_sweep_completes_with_the_expected_physics() {
         assert_eq!(r["passage_complete"], "true", "{id}");
         let mean = f64_of(r, "dp_mean_passage_ratio");
         assert!(mean > 1.0 && mean < f64_of(r, "dp_peak_ratio"), "{id}: passage mean {mean}");
-        assert!(f64_of(r, "h_min_after") <= f64_of(r, "h_min_throat") + 1e-12 || f64_of(r, "h_min") == f64_of(r, "h_min_throat"));
+        let (throat, after) = (f64_of(r, "h_min_throat"), f64_of(r, "h_min_after"));
+        assert_eq!(f64_of(r, "h_min"), throat.min(after), "{id}: the two windows cover the run");
+        assert!((f64_of(r, "h_min_over_hs") - f64_of(r, "h_min") / 0.5e-3).abs() < 1e-12);
         assert!(f64_of(r, "u_cg_max_over_v") > 2.0, "{id}: the capsule speeds up in the throat");
     }
     for alpha in ["0.05", "0.1"] {
@@ -91,6 +93,9 @@ fn sigterm_mid_sweep_then_rerun_equals_the_uninterrupted_sweep() {
     let args = [sweep.to_str().unwrap(), "--jobs", "2", "--out", dir.to_str().unwrap()];
     let mut p = Proc::start(&common::bin(), &[&["sweep"], &args[..]].concat());
     p.wait_for_line(|l| l.starts_with("[1/4]"));
+    let second = capflow_sweep(&args);
+    assert_eq!(second.code, 2, "a second sweep into a directory in use is refused:\n{}", second.stderr);
+    assert!(second.stderr.contains("another capflow sweep"), "{}", second.stderr);
     p.signal(nix::sys::signal::Signal::SIGTERM);
     let r = p.finish();
     assert_eq!(r.code, 128 + 15, "a SIGTERMed sweep exits 143:\n{}{}", r.stdout, r.stderr);
@@ -140,15 +145,19 @@ fn a_failing_point_is_recorded_while_the_others_finish_and_retry_reruns_it() {
     assert_eq!(rows["ca_s-0.3__preinflation-0.1"]["mobility_f"], good["mobility_f"]);
 }
 
+/// Up to t = 0.3 s (before the peak: f = ΔPc / the largest ΔP so far), serial and on 2 ranks.
 #[test]
 fn two_ranks_give_the_serial_mobility_factor() {
-    let dir = out_dir("sweep_ranks2");
-    let file = write_sweep(&dir.with_extension("toml"), "\"capsule.ca_s\" = [0.06, 0.3]\n\"capsule.preinflation\" = [0.1]\n", "");
+    let (dir, serial) = (out_dir("sweep_ranks2"), out_dir("sweep_ranks1"));
+    let file = write_sweep(&dir.with_extension("toml"), "\"capsule.ca_s\" = [0.06, 0.3]\n\"capsule.preinflation\" = [0.1]\n", "\"time.t_end\" = 0.3\n");
+    let r = capflow_sweep(&[file.to_str().unwrap(), "--jobs", "2", "--out", serial.to_str().unwrap()]);
+    assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
     let r = capflow_sweep(&[file.to_str().unwrap(), "--ranks", "2", "--jobs", "1", "--out", dir.to_str().unwrap()]);
     assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
-    let (par, ser) = (by_id(&dir), by_id(reference()));
+    let (par, ser) = (by_id(&dir), by_id(&serial));
+    assert_eq!(par.len(), 2);
     for (id, row) in &par {
-        assert_eq!(row["ranks"], "2");
+        assert_eq!((row["ranks"].as_str(), ser[id]["ranks"].as_str()), ("2", "1"));
         let (a, b) = (f64_of(row, "mobility_f"), f64_of(&ser[id], "mobility_f"));
         assert!(((a - b) / b).abs() < 1e-6, "{id}: f = {a} on 2 ranks, {b} serial");
     }

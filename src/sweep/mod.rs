@@ -10,7 +10,9 @@
 //!   axes and the same resolved base case (axis values may be added or removed);
 //! - `base.toml`: the base case with the overrides applied, which every point runs;
 //! - `points/ID/`: a normal run directory, plus `run.log` and `exit.json` (`point`);
-//! - `sweep.csv`: one row per point (`collect`); `sweep.sbatch` and `slurm_jobs.txt` (SLURM).
+//! - `sweep.csv`: one row per point (`collect`); `sweep.sbatch` and `slurm_jobs.txt` (SLURM);
+//! - `sweep.lock` while a local sweep runs points there (a second one is refused, as is a
+//!   local run while a SLURM job of the sweep is queued).
 //!
 //! Exit codes: 0 when every point has finished, 3 when some failed (the others still ran),
 //! 128 + N when signal N stopped the sweep, 2 for bad input (nothing runs).
@@ -93,6 +95,8 @@ pub fn command(req: &Request) -> Result<i32> {
 
 /// Run the planned points on this machine and report how the sweep stands.
 fn run_here(sweep: &Sweep, dir: &Path, plan: &Plan, req: &Request) -> Result<i32> {
+    let _lock = Lock::take(dir)?;
+    slurm::refuse_if_queued(dir)?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = req.jobs.unwrap_or((cores / req.ranks).max(1));
     if !plan.todo.is_empty() {
@@ -144,6 +148,35 @@ pub fn collect_dir(dir: &Path) -> Result<i32> {
     let counts = collect::write_csv(&sweep, dir)?;
     report(dir, &counts);
     Ok(0)
+}
+
+/// DIR/sweep.lock holds the process ID of the `capflow sweep` that runs points in DIR; a
+/// second one is refused while that process lives. Removed on drop.
+struct Lock(PathBuf);
+
+impl Lock {
+    fn take(dir: &Path) -> Result<Lock> {
+        let path = dir.join("sweep.lock");
+        let me = std::process::id();
+        if let Some(pid) = std::fs::read_to_string(&path).ok().and_then(|t| t.trim().parse::<i32>().ok()) {
+            let alive = nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), None).is_ok();
+            if alive && pid as u32 != me {
+                return input(format!(
+                    "--out {}: another capflow sweep (process {pid}) runs points there; wait for it, or remove {} if that process is not a sweep",
+                    dir.display(),
+                    path.display()
+                ));
+            }
+        }
+        std::fs::write(&path, format!("{me}\n")).map_err(|e| Error::Input(format!("cannot write {}: {e}", path.display())))?;
+        Ok(Lock(path))
+    }
+}
+
+impl Drop for Lock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
 }
 
 /// Which points run: those that have not finished, and the failed ones with --retry-failed.

@@ -171,7 +171,7 @@ exit "$code"
 }
 
 /// Refuse to submit while a job recorded in DIR/slurm_jobs.txt is still in `squeue`.
-fn refuse_if_queued(dir: &Path) -> Result<()> {
+pub(crate) fn refuse_if_queued(dir: &Path) -> Result<()> {
     let ours = std::fs::read_to_string(dir.join(JOBS)).unwrap_or_default();
     let ours: Vec<&str> = ours.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
     if ours.is_empty() {
@@ -182,7 +182,8 @@ fn refuse_if_queued(dir: &Path) -> Result<()> {
     let queued = String::from_utf8_lossy(&out.stdout).to_string();
     if let Some(job) = ours.iter().find(|j| queued.lines().any(|q| q.trim() == **j)) {
         return input(format!(
-            "--slurm: job {job} of this sweep is still queued or running (squeue); wait for it to end or `scancel {job}`, then resubmit"
+            "{}: SLURM job {job} of this sweep is still queued or running (squeue); wait for it to end or `scancel {job}`, then run the sweep again",
+            dir.display()
         ));
     }
     Ok(())
