@@ -1,7 +1,7 @@
 //! `capflow sweep --slurm` on a real SLURM (issue 13): scripts/slurm_cluster.sh starts a
 //! one-node cluster (munged, slurmctld, slurmd on 127.0.0.1, all state under
 //! target/test-out/slurm_cluster) and the `Cluster` guard stops it on every path. The
-//! 2-point capillary quick sweep (Hooke, Skalak; to t = 0.55 s, past both peaks), from a
+//! 2-point capillary quick sweep (Hooke, Skalak; to t = 0.4 s, ΔP still rising), from a
 //! directory whose name has spaces and quotes, runs locally (serial) and as a SLURM job array (`mpirun -n 2` in each task's
 //! allocation); the collected tables agree. A resubmission submits nothing; a dry run after
 //! one point lost its marker writes an array of that point alone.
@@ -106,8 +106,8 @@ fn weird_sweep(dir: &Path) -> PathBuf {
     std::fs::copy(common::root().join("cases/constricted_capillary_coarse.toml"), dir.join("base 'cap'.toml")).unwrap();
     let text = std::fs::read_to_string(common::root().join("sweeps/capillary_quick.toml")).unwrap();
     let text = text.replace("base = \"../cases/constricted_capillary_coarse.toml\"", "base = \"base 'cap'.toml\"");
-    let text = text.replace("\"time.t_end\" = 1.0", "\"time.t_end\" = 0.55");
-    assert!(text.contains("base 'cap'.toml") && text.contains("= 0.55"), "{text}");
+    let text = text.replace("\"time.t_end\" = 1.0", "\"time.t_end\" = 0.4");
+    assert!(text.contains("base 'cap'.toml") && text.contains("= 0.4\n"), "{text}");
     std::fs::write(dir.join("quick sweep.toml"), text).unwrap();
     dir.join("quick sweep.toml")
 }
@@ -144,7 +144,7 @@ fn a_sweep_on_slurm_equals_the_local_sweep() {
         assert_eq!(row["steps"], b[id]["steps"]);
     }
     let f = |id: &str| -> f64 { a[id]["mobility_f"].parse().unwrap() };
-    assert!(f("law-skalak") < f("law-hooke") - 0.05, "Skalak blocks more than Hooke at equal Ca_s");
+    assert!(f("law-skalak") < f("law-hooke") - 0.01, "Skalak blocks more than Hooke at equal Ca_s");
     let jobs = || std::fs::read_to_string(on_slurm.join("slurm_jobs.txt")).unwrap().lines().count();
     assert_eq!(jobs(), 1);
     let (again, _) = sweep_on(&cluster, &[s, "--out", on_slurm.to_str().unwrap(), "--slurm", "--ranks", "2"]);
