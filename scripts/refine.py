@@ -22,7 +22,7 @@ import time
 import tomllib
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-BIN = os.path.join(ROOT, "target", "release", "capflow")
+BIN = os.environ.get("CAPFLOW_BIN") or os.path.join(ROOT, "target", "release", "capflow")
 
 QUANTITIES = {
     "dp_peak_ratio": lambda s: s["dp_max"] / s["dp_c"] if s.get("dp_c") else None,

@@ -284,7 +284,9 @@ fn every_series_column_and_summary_key_is_documented() {
     }
     let missing: Vec<_> = keys.iter().filter(|k| !summary_doc.contains(*k)).map(|k| format!("{k} (written by {})", conditional[k])).collect();
     assert!(missing.is_empty(), "docs/reference.md: summary.json keys not documented: {missing:?}");
-    let stale: Vec<_> = summary_doc.difference(&keys).collect();
+    // written only by runs too long for this test; `run::tracker`'s unit test checks the rule
+    let elsewhere = ["diagnosis"];
+    let stale: Vec<_> = summary_doc.difference(&keys).filter(|k| !elsewhere.contains(&k.as_str())).collect();
     assert!(stale.is_empty(), "docs/reference.md: summary rows that no run writes: {stale:?}");
 }
 

@@ -147,6 +147,9 @@ pub struct Numerics {
     pub startup_tolerance: f64,
     pub jump_band: f64,
     pub grow_after: usize,
+    pub contact_fade: bool,
+    pub seal_ratio: f64,
+    pub seal_film: f64,
 }
 
 impl Default for Numerics {
@@ -161,6 +164,9 @@ impl Default for Numerics {
             startup_tolerance: 1e-3,
             jump_band: 2.0,
             grow_after: 10,
+            contact_fade: true,
+            seal_ratio: 3.0,
+            seal_film: 0.5,
         }
     }
 }
@@ -553,6 +559,9 @@ fn validate_numerics(n: &schema::NumericsSection) -> Result<Numerics> {
         startup_tolerance: real("startup_tolerance", n.startup_tolerance, d.startup_tolerance, 0.0, 0.5)?,
         jump_band: real("jump_band", n.jump_band, d.jump_band, 0.0, 100.0)?,
         grow_after: count("grow_after", n.grow_after, d.grow_after, 2, 1_000_000)?,
+        contact_fade: n.contact_fade.unwrap_or(d.contact_fade),
+        seal_ratio: real("seal_ratio", n.seal_ratio, d.seal_ratio, 1.0, 1e6)?,
+        seal_film: real("seal_film", n.seal_film, d.seal_film, 0.0, 10.0)?,
     })
 }
 

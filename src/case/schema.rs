@@ -228,4 +228,15 @@ pub struct NumericsSection {
     /// Error-controlled Δt: steps at one Δt before it may double (default 10).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub grow_after: Option<i64>,
+    /// With `capsule.wall_contact`: the volume correction leaves the membrane within the
+    /// repulsion's range alone, fading in over [δ, 2δ] (default true).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact_fade: Option<bool>,
+    /// A failed run is diagnosed as a sealed throat when ΔP/ΔPc is still rising at the failure,
+    /// at least this large (default 3) ...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seal_ratio: Option<f64>,
+    /// ... and the film thinner than this many radial elements at the throat (default 0.5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seal_film: Option<f64>,
 }

@@ -26,11 +26,13 @@ pub struct MembraneNumerics {
     pub max_fold: usize,
     /// The factor c of the explicit-coupling estimate Δt ≲ c μ Δs / stiffness.
     pub stability_factor: f64,
+    /// The volume correction leaves the membrane within the wall repulsion's range alone.
+    pub contact_fade: bool,
 }
 
 impl Default for MembraneNumerics {
     fn default() -> Self {
-        MembraneNumerics { split_fraction: 0.5, merge_fraction: 0.2, max_fold: 4, stability_factor: 4.0 }
+        MembraneNumerics { split_fraction: 0.5, merge_fraction: 0.2, max_fold: 4, stability_factor: 4.0, contact_fade: true }
     }
 }
 
@@ -279,18 +281,18 @@ impl CapsuleStage {
         })
     }
 
-    /// Normal shift restoring the enclosed area/volume, uniform, or faded out where the
-    /// membrane is within the wall repulsion's range; returns the shift (m).
+    /// Normal shift restoring the enclosed area/volume, uniform, or (`numerics.contact_fade`)
+    /// faded out where the membrane is within the wall repulsion's range; returns the shift (m).
     pub fn correct(&mut self) -> f64 {
         if !self.volume_correction {
             return 0.0;
         }
         match &self.forces.contact {
-            None => conserve_volume(&mut self.membrane, self.target, self.measure),
-            Some(c) => {
+            Some(c) if self.numerics.contact_fade => {
                 let w = c.correction_weights(&self.membrane);
                 conserve_volume_weighted(&mut self.membrane, self.target, self.measure, &w)
             }
+            _ => conserve_volume(&mut self.membrane, self.target, self.measure),
         }
     }
 

@@ -248,6 +248,9 @@ pub struct Summary {
     /// The solver failure that ended the run, if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub failure: Option<String>,
+    /// A failed run that sealed the throat: the evidence (see `numerics.seal_ratio`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub diagnosis: Option<String>,
     /// A failed run: the time of the failed attempt, whose state is the last field snapshot.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub failed_state_t: Option<f64>,

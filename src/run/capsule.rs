@@ -53,6 +53,7 @@ pub fn build_capsule(case: &Case) -> Option<CapsuleStage> {
         merge_fraction: n.merge_fraction,
         max_fold: n.max_fold,
         stability_factor: n.stability_factor,
+        contact_fade: n.contact_fade,
     };
     stage.semi_implicit = case.membrane_semi_implicit();
     stage.membrane_iterations = case.membrane_iterations;

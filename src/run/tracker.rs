@@ -44,6 +44,13 @@ pub struct Tracker {
     p_out_sum: f64,
     #[serde(default)]
     p_out_count: usize,
+    /// ΔP/ΔPc, its running maximum and the film h_min at the last finished step.
+    #[serde(default)]
+    last_ratio: f64,
+    #[serde(default)]
+    max_ratio: f64,
+    #[serde(default)]
+    last_film: f64,
     /// (L_x, L_r, x_cg, t) of every step, for the steady-shape metrics.
     #[serde(skip)]
     history: Vec<[f64; 4]>,
@@ -76,6 +83,9 @@ impl Tracker {
             folds_repaired: 0,
             p_out_sum: 0.0,
             p_out_count: 0,
+            last_ratio: 0.0,
+            max_ratio: 0.0,
+            last_film: f64::MAX,
             history: Vec::new(),
         }
     }
@@ -131,8 +141,17 @@ impl Tracker {
         };
         if let Some(c) = cap {
             self.record_capsule(c, rec, case, &mut row);
+            self.last_film = row.h_min;
         }
+        self.last_ratio = row.dp_over_dpc;
+        self.max_ratio = self.max_ratio.max(row.dp_over_dpc);
         row
+    }
+
+    /// The diagnosis of a failed run: [`sealed_throat`] at its last good step.
+    pub fn sealed(&self, case: &Case) -> Option<String> {
+        let element = case.throat_half_height() / case.ney as f64;
+        sealed_throat([self.last_ratio, self.max_ratio], self.last_film / element, self.t_last, &case.numerics)
     }
 
     /// The capsule's columns of a row and its running extremes.
@@ -232,6 +251,20 @@ impl Tracker {
     }
 }
 
+/// A run that failed with the capsule sealing the throat: ΔP/ΔPc at the last good step,
+/// `ratio[0]`, the largest of the run `ratio[1]` (still rising) and at least
+/// `numerics.seal_ratio`, and the film thinner than `numerics.seal_film` radial elements at the
+/// throat (`film`, in those elements). The evidence, or None where the failure is not that.
+pub fn sealed_throat(ratio: [f64; 2], film: f64, t: f64, n: &crate::case::Numerics) -> Option<String> {
+    let rising = ratio[0] >= (1.0 - 1e-3) * ratio[1];
+    (rising && ratio[0] >= n.seal_ratio && film < n.seal_film).then(|| {
+        format!(
+            "sealed throat: ΔP/ΔPc = {:.3} at t = {t:.6e} s, the largest of the run and still rising; film {film:.3} radial elements at the throat",
+            ratio[0]
+        )
+    })
+}
+
 /// Grid-scale oscillation of T1 along the membrane: max |T_{e+1} − 2T_e + T_{e−1}| over the
 /// segments, relative to max |T1|.
 fn t1_oscillation(t1: &[f64]) -> f64 {
@@ -269,4 +302,22 @@ fn steady_shape(history: &[[f64; 4]]) -> Option<(f64, f64)> {
         worst = worst.max((v2 - v1).abs() / v2.abs());
     }
     Some((speed(first, last), worst))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::case::Numerics;
+
+    #[test]
+    fn a_sealed_throat_is_a_rising_pressure_over_a_closed_film() {
+        let n = Numerics::default();
+        let d = sealed_throat([3.9, 3.9], 0.1, 0.8, &n).expect("sealed");
+        assert!(d.contains("ΔP/ΔPc = 3.900") && d.contains("0.100 radial elements"), "{d}");
+        // falling from its peak: the capsule passed the throat and failed later
+        assert!(sealed_throat([2.2, 3.18], 0.1, 1.3, &n).is_none());
+        // a film still open, or a pressure that never rose far
+        assert!(sealed_throat([3.9, 3.9], 0.8, 0.8, &n).is_none());
+        assert!(sealed_throat([1.5, 1.5], 0.0, 0.8, &n).is_none());
+    }
 }

@@ -179,6 +179,7 @@ fn finish(petsc: &Petsc, case: &Case, s: &mut Setup, summary: &mut Summary, init
     super::phase_costs(summary, &s.solver, times);
     if let Some((e, dt)) = ending.failure {
         let t_failed = ending.clock.t + dt;
+        summary.diagnosis = tr.sealed(case);
         summary.failure = Some(format!("{e} (the last snapshot in fields.xdmf, at t = {t_failed:.6e} s, is the failed attempt)"));
         summary.failed_state_t = Some(t_failed);
         fields.write(&s.solver, init.capsule.as_ref(), t_failed)?;

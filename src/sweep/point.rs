@@ -139,7 +139,12 @@ pub fn reason(point_dir: &Path, m: &Marker) -> String {
     if m.exit == 0 {
         return if read_json(&point_dir.join("summary.json")).is_none() { "no summary.json".into() } else { String::new() };
     }
-    if let Some(f) = read_json(&point_dir.join("summary.json")).and_then(|s| s["failure"].as_str().map(String::from)) {
+    let summary = read_json(&point_dir.join("summary.json"));
+    // a sealed throat is a result, stated before the failure it caused
+    if let Some(d) = summary.as_ref().and_then(|s| s["diagnosis"].as_str().map(String::from)) {
+        return d;
+    }
+    if let Some(f) = summary.and_then(|s| s["failure"].as_str().map(String::from)) {
         return f;
     }
     let log = std::fs::read_to_string(point_dir.join(LOG)).unwrap_or_default();
