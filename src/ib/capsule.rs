@@ -165,9 +165,15 @@ impl CapsuleStage {
     }
 
     /// The membrane stages after the fluid step: advection, the semi-implicit correction
-    /// (stiff capsules with `time.membrane_update = "semi-implicit"`), remeshing, fold repair,
-    /// and last the area/volume correction, so that merges and cuts do not change the area
-    /// after it was corrected. `g_old` = G(X_k), the forces the fluid step used.
+    /// (stiff capsules with `time.membrane_update = "semi-implicit"`), the area/volume
+    /// correction, remeshing, fold repair, and the correction again, so that the area is exact
+    /// at the end of the step whatever merges and cuts did. The correction comes before the
+    /// remeshing too: its normal shift can carry the point next to the front or rear pole across
+    /// the axis when that point sits nanometres from it, and only the merge that follows removes
+    /// such a point (correcting only after the remeshing made the Skalak Ca_s = 0.02 capsule of
+    /// the thesis-mesh capillary fail at t = 0.8355 s that way); the second shift is the area
+    /// the remeshing changed, orders of magnitude smaller. `g_old` = G(X_k), the forces the
+    /// fluid step used.
     pub fn after_fluid_step(
         &mut self,
         comm: &SimpleCommunicator,
@@ -184,9 +190,10 @@ impl CapsuleStage {
             self.semi_implicit_update(dt, viscosity, g_old)?;
         }
         let displacement = self.displacement(mesh, &before, locs);
+        let mut volume_shift = self.correct();
         let remesh = self.remesh(mesh, locator);
         let folds = self.repair_folds()?;
-        let volume_shift = self.correct();
+        volume_shift += self.correct();
         Ok(MembraneReport { volume_shift, remesh, folds, displacement })
     }
 
