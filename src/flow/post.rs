@@ -2,7 +2,7 @@
 //! error norms against an exact solution, and the nodal fields for output.
 
 use super::bc::NaturalEdge;
-use super::problem::{gather, FluidProblem, LocalField};
+use super::problem::{FluidProblem, LocalField};
 use crate::fem::geometry::{EdgeGeometry, ElementGeometry, Geometry};
 use crate::fem::kernels::{eval_pressure, eval_velocity, eval_velocity_grad};
 use crate::fem::p1disc::P1Frame;
@@ -101,7 +101,8 @@ impl ErrorNorms {
     }
 }
 
-/// L2 error of u, H1-seminorm error of u and L2 error of p against `exact`. Collective.
+/// L2 error of u, H1-seminorm error of u and L2 error of p against `exact` (5-point Gauss
+/// rule per direction). Collective.
 pub fn error_norms(
     comm: &SimpleCommunicator,
     problem: &mut FluidProblem,
@@ -111,46 +112,11 @@ pub fn error_norms(
 ) -> Result<ErrorNorms> {
     let geometry: Geometry = problem.geometry;
     let rule = TensorRule::gauss(5);
-    let layout = problem.layout.clone();
-    let (e0, e1) = layout.my_elem_cols();
-    let xl_vec = problem.localize(x)?;
-    let mut s = [0.0; 6];
-    xl_vec.read_local_form(|xl| {
-        for ex in e0..e1 {
-            for ey in 0..mesh.ney {
-                let coords = mesh.element_coords(ex, ey);
-                let g = ElementGeometry::new(&coords, &rule, geometry);
-                let local = layout.element_dofs(ex, ey).map(|d| layout.local_index(d));
-                let (u, p) = gather(xl, &local);
-                for q in 0..g.weight.len() {
-                    let w = g.weight[q];
-                    let uh = eval_velocity(&g.phi[q], &u);
-                    let gh = eval_velocity_grad(&g.grad[q], &u);
-                    let ph = eval_pressure(&g.chi[q], &p);
-                    let ue = exact.velocity(g.x[q]);
-                    let ge = exact.velocity_grad(g.x[q]);
-                    let pe = exact.pressure(g.x[q]);
-                    for c in 0..2 {
-                        s[0] += w * (uh[c] - ue[c]).powi(2);
-                        s[3] += w * ue[c].powi(2);
-                        for d in 0..2 {
-                            s[1] += w * (gh[c][d] - ge[c][d]).powi(2);
-                            s[4] += w * ge[c][d].powi(2);
-                        }
-                    }
-                    if geometry == Geometry::Axisymmetric {
-                        // hoop part of the gradient: v / r
-                        let r = g.x[q][1];
-                        s[1] += w * ((uh[1] - ue[1]) / r).powi(2);
-                        s[4] += w * (ue[1] / r).powi(2);
-                    }
-                    s[2] += w * (ph - pe).powi(2);
-                    s[5] += w * pe.powi(2);
-                }
-            }
-        }
-    })?;
-    let t = reduce_sum(comm, &s);
+    let field = problem.local_field(x)?;
+    let t = problem.reduce_over_elements(comm, &field, |e, u, p| {
+        let g = ElementGeometry::new(&mesh.element_coords(e.ex, e.ey), &rule, geometry);
+        error_sums(&g, u, p, exact, geometry)
+    });
     Ok(ErrorNorms {
         u_l2: t[0].sqrt(),
         u_h1: t[1].sqrt(),
@@ -159,6 +125,35 @@ pub fn error_norms(
         exact_u_h1: t[4].sqrt(),
         exact_p_l2: t[5].sqrt(),
     })
+}
+
+/// One element's squared errors and exact norms: [‖u − u_h‖², |u − u_h|²_H1, ‖p − p_h‖²,
+/// ‖u‖², |u|²_H1, ‖p‖²] (the axisymmetric H1 seminorm with its hoop term v/r).
+fn error_sums(g: &ElementGeometry, u: &[[f64; 2]; 9], p: &[f64; 3], exact: &dyn ExactSolution, geometry: Geometry) -> [f64; 6] {
+    let mut s = [0.0; 6];
+    for q in 0..g.weight.len() {
+        let w = g.weight[q];
+        let uh = eval_velocity(&g.phi[q], u);
+        let gh = eval_velocity_grad(&g.grad[q], u);
+        let ph = eval_pressure(&g.chi[q], p);
+        let (ue, ge, pe) = (exact.velocity(g.x[q]), exact.velocity_grad(g.x[q]), exact.pressure(g.x[q]));
+        for c in 0..2 {
+            s[0] += w * (uh[c] - ue[c]).powi(2);
+            s[3] += w * ue[c].powi(2);
+            for d in 0..2 {
+                s[1] += w * (gh[c][d] - ge[c][d]).powi(2);
+                s[4] += w * ge[c][d].powi(2);
+            }
+        }
+        if geometry == Geometry::Axisymmetric {
+            let r = g.x[q][1];
+            s[1] += w * ((uh[1] - ue[1]) / r).powi(2);
+            s[4] += w * (ue[1] / r).powi(2);
+        }
+        s[2] += w * (ph - pe).powi(2);
+        s[5] += w * pe.powi(2);
+    }
+    s
 }
 
 /// Nodal velocity, nodal pressure (average of the adjacent elements' P1disc values) and the

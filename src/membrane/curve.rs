@@ -10,8 +10,6 @@
 //!
 //! both measured against the unstressed state of radius a0 = a/(1+α) (eq. 3-11).
 
-use super::laws::{planar_out_of_plane, planar_tension, tensions, LawParams};
-use super::metrics::Measure;
 
 /// Shape of the membrane polyline.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -224,31 +222,6 @@ impl Membrane {
         }
         out
     }
-
-    /// (T1, T2) in Pa per segment.
-    ///
-    /// Planar: T1 = [`planar_tension`](λ1) (eq. 3-8), T2 the out-of-plane stress
-    /// ([`planar_out_of_plane`], not used by the force). Axisymmetric: T1, T2 =
-    /// [`tensions`](λ1, λ2) (eq. 3-19/3-20/3-21) with λ2 the hoop stretch.
-    pub fn segment_tensions(&self, p: &LawParams, measure: Measure) -> Vec<[f64; 2]> {
-        let l1 = self.stretch();
-        match measure {
-            Measure::Planar => l1
-                .iter()
-                .map(|&l| [planar_tension(p, l), planar_out_of_plane(p, l)])
-                .collect(),
-            Measure::Axisymmetric => {
-                let l2 = self.hoop_stretch();
-                l1.iter()
-                    .zip(&l2)
-                    .map(|(&a, &b)| {
-                        let (t1, t2) = tensions(p, a, b);
-                        [t1, t2]
-                    })
-                    .collect()
-            }
-        }
-    }
 }
 
 pub(crate) fn dist(p: [f64; 2], q: [f64; 2]) -> f64 {
@@ -316,24 +289,5 @@ mod tests {
         let n = m.point_normals();
         assert_eq!(n[0], [1.0, 0.0]);
         assert_eq!(n[5], [-1.0, 0.0]);
-    }
-
-    #[test]
-    fn tensions_at_rest_give_the_prestress() {
-        let p = LawParams {
-            law: Law::Hooke,
-            shear_modulus: 0.02,
-            poisson: 0.499,
-            thickness: 1e-5,
-        };
-        let m = Membrane::circle(Topology::OpenHalf, [0.0, 0.0], 1e-4, 0.1, 51);
-        let g = p.shear_stress_modulus();
-        for t in m.segment_tensions(&p, Measure::Planar) {
-            assert!((t[0] / g - 0.2 / 0.501).abs() < 1e-9);
-        }
-        let t0 = super::super::laws::prestress_axisymmetric(&p, 0.1);
-        for t in m.segment_tensions(&p, Measure::Axisymmetric) {
-            assert!((t[0] - t0).abs() < 1e-9 * t0 && (t[1] - t0).abs() < 1e-9 * t0);
-        }
     }
 }

@@ -145,3 +145,19 @@ fn the_sum_is_the_gradient_of_the_total_energy() {
     }
     assert_eq!(all.reach(), 2);
 }
+
+#[test]
+fn tensions_at_rest_give_the_prestress() {
+    let p = LawParams { law: Law::Hooke, shear_modulus: 0.02, poisson: 0.499, thickness: 1e-5 };
+    let m = Membrane::circle(Topology::OpenHalf, [0.0, 0.0], 1e-4, 0.1, 51);
+    let g = p.shear_stress_modulus();
+    for tension_field in [false, true] {
+        for t in (Elastic { law: p, measure: Measure::Planar, tension_field }).tensions(&m) {
+            assert!((t.0 / g - 0.2 / 0.501).abs() < 1e-9 && t.1 == 0.0);
+        }
+        let t0 = crate::membrane::laws::prestress_axisymmetric(&p, 0.1);
+        for t in (Elastic { law: p, measure: Measure::Axisymmetric, tension_field }).tensions(&m) {
+            assert!((t.0 - t0).abs() < 1e-9 * t0 && (t.1 - t0).abs() < 1e-9 * t0);
+        }
+    }
+}
