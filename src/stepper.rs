@@ -397,3 +397,22 @@ fn advance(
     times.membrane_s += tm.elapsed().as_secs_f64();
     Ok((rep, report))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// On r = a t² backward Euler's local error is (r''/2) h² = a h², whatever the steps.
+    #[test]
+    fn local_error_is_the_backward_euler_truncation_error_of_a_parabola() {
+        let a = 3.0;
+        let r = |t: f64| a * t * t;
+        for (h_prev, h) in [(0.1, 0.1), (0.05, 0.1), (0.2, 0.1)] {
+            let (t0, t1) = (1.0, 1.0 + h_prev);
+            let e = local_error([t0, r(t0)], [t1, r(t1)], [t1 + h, r(t1 + h)]);
+            assert!((e - a * h * h).abs() < 1e-12, "h_prev {h_prev}, h {h}: {e} vs {}", a * h * h);
+        }
+        // a straight line has none
+        assert!(local_error([0.0, 1.0], [0.1, 1.2], [0.3, 1.6]).abs() < 1e-15);
+    }
+}
