@@ -6,6 +6,7 @@
 //! e. hand the finished step to the run's observers (series, fields, checkpoint, progress).
 
 use crate::error::{Error, Result};
+use crate::flow::problem::LocalField;
 use crate::flow::{FlowSolver, StepReport};
 use crate::ib::capsule::{CapsuleStage, MembraneReport};
 use crate::ib::{coupling, Locator};
@@ -239,7 +240,7 @@ pub fn run_transient(
     ctl: &TimeControl,
     mut clock: Clock,
     times: &mut PhaseTimes,
-    mut after_step: impl FnMut(&mut FlowSolver, Option<&CapsuleStage>, &StepRecord, &Clock) -> Result<f64>,
+    mut after_step: impl FnMut(&mut FlowSolver, &LocalField, Option<&CapsuleStage>, &StepRecord, &Clock) -> Result<f64>,
 ) -> Ending {
     let locator = Locator::new(mesh);
     // one element short of the outlet plane
@@ -260,7 +261,7 @@ pub fn run_transient(
             other => other,
         };
         let backup = if ctl.adaptive { capsule.as_deref().map(|c| c.membrane.clone()) } else { None };
-        let (rep, membrane) = match advance(comm, mesh, &locator, solver, capsule.as_deref_mut(), dt, ctl.viscosity, times) {
+        let (rep, membrane, field) = match advance(comm, mesh, &locator, solver, capsule.as_deref_mut(), dt, ctl.viscosity, times) {
             Ok(v) => v,
             Err(Error::Solve(m)) if ctl.adaptive && dt * 0.5 >= ctl.dt_min => {
                 if let (Some(c), Some(b)) = (capsule.as_deref_mut(), backup) {
@@ -285,7 +286,7 @@ pub fn run_transient(
         let rec = StepRecord::new(step, t, dt, &rep, membrane);
         let t_out = Instant::now();
         let output_stage = crate::petsc::log::stage("capflow: output");
-        let monitored = match after_step(solver, capsule.as_deref(), &rec, &clock) {
+        let monitored = match after_step(solver, &field, capsule.as_deref(), &rec, &clock) {
             Ok(v) => v,
             Err(e) => return Ending { clock, failure: Some((at(e), dt)) },
         };
@@ -371,7 +372,7 @@ fn advance(
     dt: f64,
     viscosity: f64,
     times: &mut PhaseTimes,
-) -> Result<(StepReport, MembraneReport)> {
+) -> Result<(StepReport, MembraneReport, LocalField)> {
     let tc = Instant::now();
     let coupling_stage = crate::petsc::log::stage("capflow: coupling");
     let mut locs = Vec::new();
@@ -390,12 +391,14 @@ fn advance(
         solver.step(dt)?
     };
     times.fluid_s += rep.wall_s;
-    let Some(c) = capsule else { return Ok((rep, MembraneReport::default())) };
+    // the rank's view of the new state, made once: the advection reads it, so do the observers
+    let field = solver.snes.problem_mut().local_field(&solver.x)?;
+    let Some(c) = capsule else { return Ok((rep, MembraneReport::default(), field)) };
     let _stage = crate::petsc::log::stage("capflow: membrane");
     let tm = Instant::now();
-    let report = c.after_fluid_step(comm, mesh, locator, solver, dt, viscosity, (&locs, &g_old))?;
+    let report = c.after_fluid_step(comm, mesh, locator, (solver.problem(), &field), dt, viscosity, (&locs, &g_old))?;
     times.membrane_s += tm.elapsed().as_secs_f64();
-    Ok((rep, report))
+    Ok((rep, report, field))
 }
 
 #[cfg(test)]

@@ -264,7 +264,8 @@ fn membrane_points_follow_the_mesh() {
     assert_eq!(o.status.code(), Some(0), "{text}");
     // π a / (0.5 min(Δx, H(x_c)/n_y)) + 1 = π · 3.5045e-4 / (0.5 · 5.3e-5) + 1 → 43
     assert!(text.contains(", 43 points"), "{text}");
-    let args = ["check", &case("straight_capillary_coarse.toml"), "--set", "capsule.ca_s=0.005", "--set", "capsule.points=160", "--set", "mesh.nex=174", "--set", "mesh.ney=20"];
+    // the case: ā = 0.7, Ca_s = 0.005 at 174×20, 160 points (1.8× the rule's 89)
+    let args = ["check", &case("straight_capillary_coarse.toml"), "--set", "capsule.ca_s=0.005", "--set", "capsule.radius_ratio=0.7", "--set", "capsule.points=160", "--set", "mesh.nex=174", "--set", "mesh.ney=20"];
     let o = capflow(1, &args);
     let err = String::from_utf8_lossy(&o.stderr).to_string();
     assert_eq!(o.status.code(), Some(0));

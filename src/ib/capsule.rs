@@ -4,7 +4,8 @@
 
 use super::{coupling, Locator};
 use crate::error::{Error, Result};
-use crate::flow::FlowSolver;
+use crate::flow::problem::LocalField;
+use crate::flow::FluidProblem;
 use crate::membrane::folds::{first_crossing, repair_folds};
 use crate::membrane::forces::MembraneForces;
 use crate::membrane::metrics::{conserve_volume, conserve_volume_weighted, metrics, Measure, Metrics};
@@ -123,24 +124,22 @@ impl CapsuleStage {
         self.numerics.stability_factor * viscosity * ds / stiff
     }
 
-    /// RK4 in the frozen velocity field of `solver.x` (eq. 3-22); open-curve end points stay on
-    /// the symmetry line. `locs0` are the locations of the current points (found once per step
+    /// RK4 in the frozen velocity field (the step's [`LocalField`], eq. 3-22); open-curve end
+    /// points stay on the symmetry line. `locs0` are the locations of the current points (found once per step
     /// for the coupling force and reused for the first stage).
     pub fn advect(
         &mut self,
         comm: &SimpleCommunicator,
         locator: &Locator,
-        solver: &mut FlowSolver,
+        (problem, field): (&FluidProblem, &LocalField),
         dt: f64,
         locs0: &[super::Location],
     ) -> Result<()> {
         let x0 = self.membrane.points.clone();
-        let field = solver.snes.problem_mut().local_field(&solver.x)?;
-        let problem = solver.problem();
-        let k1 = coupling::velocities(comm, problem, &field, locs0)?;
+        let k1 = coupling::velocities(comm, problem, field, locs0)?;
         let vel = |pts: &[[f64; 2]]| -> Result<Vec<[f64; 2]>> {
             let locs = coupling::locate_all(locator, pts)?;
-            coupling::velocities(comm, problem, &field, &locs)
+            coupling::velocities(comm, problem, field, &locs)
         };
         let shifted = |k: &[[f64; 2]], a: f64| -> Vec<[f64; 2]> {
             x0.iter().zip(k).map(|(p, v)| [p[0] + a * v[0], p[1] + a * v[1]]).collect()
@@ -179,13 +178,13 @@ impl CapsuleStage {
         comm: &SimpleCommunicator,
         mesh: &StructuredMesh,
         locator: &Locator,
-        solver: &mut FlowSolver,
+        flow: (&FluidProblem, &LocalField),
         dt: f64,
         viscosity: f64,
         (locs, g_old): (&[super::Location], &[[f64; 2]]),
     ) -> Result<MembraneReport> {
         let before = self.membrane.points.clone();
-        self.advect(comm, locator, solver, dt, locs)?;
+        self.advect(comm, locator, flow, dt, locs)?;
         if self.semi_implicit && self.is_stiff() {
             self.semi_implicit_update(dt, viscosity, g_old)?;
         }

@@ -114,11 +114,10 @@ pub fn run(petsc: &Petsc, case: &Case, out: &Path, s: &mut Setup, summary: &mut 
         let mesh = s.mesh.clone();
         let bc = (s.bc.inlet.clone(), s.bc.outlet.clone());
         let static_capsule = case.capsule.is_some() && case.speed == 0.0;
-        stepper::run_transient(petsc.world(), &mesh, &mut s.solver, init.capsule.as_mut(), &ctl, init.clock, &mut times, |solver, cap, rec, clock| {
-            let field = solver.snes.problem_mut().local_field(&solver.x)?;
+        stepper::run_transient(petsc.world(), &mesh, &mut s.solver, init.capsule.as_mut(), &ctl, init.clock, &mut times, |solver, field, cap, rec, clock| {
             let p = solver.problem();
-            let dp = post::section_pressure(petsc.world(), p, &mesh, &bc.0, &field);
-            let p_out = post::section_pressure(petsc.world(), p, &mesh, &bc.1, &field);
+            let dp = post::section_pressure(petsc.world(), p, &mesh, &bc.0, field);
+            let p_out = post::section_pressure(petsc.world(), p, &mesh, &bc.1, field);
             if !dp.is_finite() {
                 return Err(Error::Solve("ΔP is not finite".into()));
             }
