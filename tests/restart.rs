@@ -76,7 +76,8 @@ fn compare(a: &Path, b: &Path, tol: f64) {
     let (_, rb) = series(b);
     assert_eq!(ra.len(), rb.len(), "series lengths");
     for (c, name) in h.iter().enumerate() {
-        if name == "wall_s" {
+        // the step's wall-clock solve time
+        if name == "solve_s" {
             continue;
         }
         // volume_change is already relative (A/A0 − 1, round-off with the correction on)

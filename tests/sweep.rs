@@ -122,7 +122,12 @@ fn sigterm_mid_sweep_then_rerun_equals_the_uninterrupted_sweep() {
 #[test]
 fn a_failing_point_is_recorded_while_the_others_finish_and_retry_reruns_it() {
     let dir = out_dir("sweep_failing");
-    let file = write_sweep(&dir.with_extension("toml"), "\"capsule.ca_s\" = [0.005, 0.3]\n\"capsule.preinflation\" = [0.1]\n", "\"time.t_end\" = 0.3\n");
+    // the explicit update at 16× the stiff capsule's explicit-coupling limit fails within steps
+    let file = write_sweep(
+        &dir.with_extension("toml"),
+        "\"capsule.ca_s\" = [0.005, 0.3]\n\"capsule.preinflation\" = [0.1]\n",
+        "\"time.t_end\" = 0.3\n\"time.membrane_update\" = \"explicit\"\n",
+    );
     let args = [file.to_str().unwrap(), "--jobs", "2", "--out", dir.to_str().unwrap()];
     let r = capflow_sweep(&args);
     assert_eq!(r.code, 3, "a sweep with a failed point exits 3:\n{}{}", r.stdout, r.stderr);
