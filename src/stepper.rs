@@ -193,8 +193,9 @@ pub fn local_error(prev: [f64; 2], cur: [f64; 2], new: [f64; 2]) -> f64 {
 }
 
 /// Error control after an accepted step (Δt only doubles or halves, so the kept Jacobian is
-/// refactored only then): halve Δt when the local error exceeds τ or the membrane moved more
-/// than `max_displacement` element sizes; double it (up to the ceiling) when, `grow_after` steps
+/// refactored only then): halve Δt when the local error exceeds τ (down to
+/// `numerics.error_dt_floor` × time.dt) or the membrane moved more than `max_displacement`
+/// element sizes; double it (up to the ceiling) when, `grow_after` steps
 /// after the last change (each change refactors the kept Jacobian: Δt should not chatter), the error is known and below τ/8 (doubling a first-order step
 /// quadruples it) and the displacement below half its limit.
 fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case::ErrorControl, clock: &mut Clock, point: [f64; 2], membrane: &MembraneReport) {
@@ -210,7 +211,10 @@ fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case:
     clock.monitored = (clock.monitored + 1).min(2);
     let dt_used = clock.dt;
     let moved = membrane.displacement;
-    if (err.is_some_and(|e| e > ec.tolerance) || moved > ec.max_displacement) && 0.5 * clock.dt >= ctl.dt_min {
+    // the error halves Δt down to its floor only: below it the estimate sees the ΔP jitter of
+    // a stiff membrane, which does not shrink with Δt; the displacement may go further
+    let error_halves = err.is_some_and(|e| e > ec.tolerance) && 0.5 * clock.dt >= ec.dt_floor;
+    if (error_halves || moved > ec.max_displacement) && 0.5 * clock.dt >= ctl.dt_min {
         clock.dt *= 0.5;
         clock.good = 0;
     } else if err.is_some_and(|e| e < ec.tolerance / 8.0) && moved < 0.5 * ec.max_displacement && clock.good >= ec.grow_after {

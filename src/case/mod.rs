@@ -133,6 +133,8 @@ pub struct ErrorControl {
     pub max_displacement: f64,
     /// Steps at one Δt before it may double (`numerics.grow_after`).
     pub grow_after: usize,
+    /// The smallest Δt the error alone halves to (`numerics.error_dt_floor` × time.dt).
+    pub dt_floor: f64,
 }
 
 /// The numerical knobs of `[numerics]` (see [`schema::NumericsSection`] for their meaning).
@@ -150,6 +152,7 @@ pub struct Numerics {
     pub contact_fade: bool,
     pub seal_ratio: f64,
     pub seal_film: f64,
+    pub error_dt_floor: f64,
 }
 
 impl Default for Numerics {
@@ -167,6 +170,7 @@ impl Default for Numerics {
             contact_fade: true,
             seal_ratio: 3.0,
             seal_film: 0.5,
+            error_dt_floor: 1.0 / 16.0,
         }
     }
 }
@@ -503,7 +507,9 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         return input("[time] is missing: a capsule run is transient; give time.dt and time.t_end");
     }
     if let (Some(t), Some((dt, _))) = (&file.time, case.time) {
-        case.error_control = validate_error_control(t, dt)?.map(|e| ErrorControl { grow_after: case.numerics.grow_after, ..e });
+        let n = case.numerics;
+        case.error_control = validate_error_control(t, dt)?
+            .map(|e| ErrorControl { grow_after: n.grow_after, dt_floor: n.error_dt_floor * dt, ..e });
     }
     Ok(case)
 }
@@ -527,7 +533,7 @@ fn validate_error_control(t: &schema::TimeSection, dt: f64) -> Result<Option<Err
     if !(max_displacement > 0.0 && max_displacement <= 4.0) {
         return input(format!("time.max_displacement = {max_displacement}: element sizes per step; allowed (0, 4]"));
     }
-    Ok(Some(ErrorControl { tolerance, dt_max, max_displacement, grow_after: 10 }))
+    Ok(Some(ErrorControl { tolerance, dt_max, max_displacement, grow_after: 10, dt_floor: dt / 16.0 }))
 }
 
 /// `[numerics]`: every knob within the range where it means something.
@@ -562,6 +568,7 @@ fn validate_numerics(n: &schema::NumericsSection) -> Result<Numerics> {
         contact_fade: n.contact_fade.unwrap_or(d.contact_fade),
         seal_ratio: real("seal_ratio", n.seal_ratio, d.seal_ratio, 1.0, 1e6)?,
         seal_film: real("seal_film", n.seal_film, d.seal_film, 0.0, 10.0)?,
+        error_dt_floor: real("error_dt_floor", n.error_dt_floor, d.error_dt_floor, 0.0, 1.0)?,
     })
 }
 

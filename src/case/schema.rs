@@ -239,4 +239,8 @@ pub struct NumericsSection {
     /// ... and the film thinner than this many radial elements at the throat (default 0.5).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seal_film: Option<f64>,
+    /// Error-controlled Δt: the smallest Δt the error estimate alone halves to, as a fraction
+    /// of time.dt (default 1/16; the displacement limit and failed steps may go below).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error_dt_floor: Option<f64>,
 }

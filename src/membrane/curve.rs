@@ -231,7 +231,6 @@ pub(crate) fn dist(p: [f64; 2], q: [f64; 2]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::case::Law;
 
     #[test]
     fn circle_has_stretch_one_plus_alpha() {
