@@ -335,7 +335,59 @@ pub fn validate(file: CaseFile) -> Result<Case> {
             ))
         }
     };
-    let g = &file.geometry;
+    let (length, half_height, beta) = validate_geometry(scene, &file.geometry)?;
+    let mesh_count = |key: &str, v: i64| -> Result<usize> {
+        if (1..=100_000).contains(&v) {
+            Ok(v as usize)
+        } else {
+            input(format!("{key} = {v}: must be an integer between 1 and 100000"))
+        }
+    };
+    let fluid = validate_fluid(&file, scene, length, half_height)?;
+    let solver = validate_solver(file.solver.as_ref())?;
+    let output = validate_output(file.output.as_ref())?;
+    let mut case = Case {
+        file: file.clone(),
+        scene,
+        geometry: scene.geometry(),
+        length,
+        half_height,
+        beta,
+        nex: mesh_count("mesh.nex", file.mesh.nex)?,
+        ney: mesh_count("mesh.ney", file.mesh.ney)?,
+        density: fluid.density,
+        viscosity: fluid.viscosity,
+        re: fluid.re,
+        speed: fluid.speed,
+        inertia: fluid.inertia,
+        time: validate_time_axis(file.time.as_ref())?,
+        capsule: None,
+        start_rest: true,
+        membrane_semi_implicit: false,
+        membrane_iterations: 1,
+        reuse_jacobian: solver.reuse_jacobian,
+        refresh_after: solver.refresh_after,
+        tolerance: solver.tolerance,
+        step_tolerance: solver.step_tolerance,
+        fields_every: output.0,
+        checkpoint_every: output.1,
+        progress_every: output.2,
+        petsc_options: file.petsc.as_ref().map(|p| p.options.clone()).unwrap_or_default(),
+        numerics: Numerics::default(),
+        error_control: None,
+    };
+    if let Some(n) = &file.numerics {
+        case.numerics = validate_numerics(n)?;
+    }
+    if let Some(c) = &file.capsule {
+        case.capsule = Some(validate_capsule(&case, c)?);
+    }
+    validate_time_policy(&mut case, file.time.as_ref())?;
+    Ok(case)
+}
+
+/// L, Hs and β (the shear box: L, L/2 and 1).
+fn validate_geometry(scene: Scene, g: &schema::GeometrySection) -> Result<(f64, f64, f64)> {
     let length = positive("geometry.length", g.length)?;
     let (half_height, beta) = match scene {
         Scene::ShearBox => {
@@ -358,15 +410,19 @@ pub fn validate(file: CaseFile) -> Result<Case> {
             (hs, beta)
         }
     };
-    let mesh_count = |key: &str, v: i64| -> Result<usize> {
-        if v >= 1 && v <= 100_000 {
-            Ok(v as usize)
-        } else {
-            input(format!("{key} = {v}: must be an integer between 1 and 100000"))
-        }
-    };
-    let nex = mesh_count("mesh.nex", file.mesh.nex)?;
-    let ney = mesh_count("mesh.ney", file.mesh.ney)?;
+    Ok((length, half_height, beta))
+}
+
+/// The fluid of a case: ρ, μ, Re and the speed scale it sets (or the reverse).
+struct Fluid {
+    density: f64,
+    viscosity: f64,
+    re: f64,
+    speed: f64,
+    inertia: bool,
+}
+
+fn validate_fluid(file: &CaseFile, scene: Scene, length: f64, half_height: f64) -> Result<Fluid> {
     let f = &file.fluid;
     let density = positive("fluid.density", f.density)?;
     let viscosity = positive("fluid.viscosity", f.viscosity)?;
@@ -398,7 +454,12 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         }
     };
     let inertia = f.inertia.unwrap_or(true);
-    let time = match &file.time {
+    Ok(Fluid { density, viscosity, re, speed, inertia })
+}
+
+/// (Δt, t_end) of a transient case.
+fn validate_time_axis(time: Option<&schema::TimeSection>) -> Result<Option<(f64, f64)>> {
+    Ok(match time {
         None => None,
         Some(t) => {
             if !(t.dt.is_finite() && t.dt > 0.0) {
@@ -415,8 +476,18 @@ pub fn validate(file: CaseFile) -> Result<Case> {
             }
             Some((t.dt, t.t_end))
         }
-    };
-    let s = file.solver.clone();
+    })
+}
+
+/// The solver policy with its defaults.
+struct SolverPolicy {
+    reuse_jacobian: bool,
+    refresh_after: usize,
+    tolerance: f64,
+    step_tolerance: f64,
+}
+
+fn validate_solver(s: Option<&schema::SolverSection>) -> Result<SolverPolicy> {
     let reuse_jacobian = s.as_ref().and_then(|s| s.reuse_jacobian).unwrap_or(true);
     let refresh_after = match s.as_ref().and_then(|s| s.refresh_after) {
         None => 3,
@@ -432,7 +503,11 @@ pub fn validate(file: CaseFile) -> Result<Case> {
     };
     let tolerance = tol("solver.tolerance", s.as_ref().and_then(|s| s.tolerance), 1e-10)?;
     let step_tolerance = tol("solver.step_tolerance", s.as_ref().and_then(|s| s.step_tolerance), 1e-6)?;
-    let o = file.output.clone();
+    Ok(SolverPolicy { reuse_jacobian, refresh_after, tolerance, step_tolerance })
+}
+
+/// (fields_every, checkpoint_every, progress_every).
+fn validate_output(o: Option<&schema::OutputSection>) -> Result<(usize, usize, Option<usize>)> {
     let fields_every = match o.as_ref().and_then(|o| o.fields_every) {
         None => 100,
         Some(n) if n >= 1 => n as usize,
@@ -448,57 +523,26 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         Some(n) if n >= 1 => Some(n as usize),
         Some(n) => return input(format!("output.progress_every = {n}: must be an integer ≥ 1")),
     };
-    let petsc_options = file.petsc.as_ref().map(|p| p.options.clone()).unwrap_or_default();
-    let mut case = Case {
-        file: file.clone(),
-        scene,
-        geometry: scene.geometry(),
-        length,
-        half_height,
-        beta,
-        nex,
-        ney,
-        density,
-        viscosity,
-        re,
-        speed,
-        inertia,
-        time,
-        capsule: None,
-        start_rest: true,
-        membrane_semi_implicit: false,
-        membrane_iterations: 1,
-        reuse_jacobian,
-        refresh_after,
-        tolerance,
-        step_tolerance,
-        fields_every,
-        checkpoint_every,
-        progress_every,
-        petsc_options,
-        numerics: Numerics::default(),
-        error_control: None,
-    };
-    if let Some(n) = &file.numerics {
-        case.numerics = validate_numerics(n)?;
-    }
-    if let Some(c) = &file.capsule {
-        case.capsule = Some(validate_capsule(&case, c)?);
-    }
-    case.start_rest = match file.time.as_ref().and_then(|t| t.start.as_deref()) {
+    Ok((fields_every, checkpoint_every, progress_every))
+}
+
+/// The time-stepping policy of a transient case (start, membrane update, error control); a
+/// capsule needs `[time]`.
+fn validate_time_policy(case: &mut Case, time: Option<&schema::TimeSection>) -> Result<()> {
+    case.start_rest = match time.and_then(|t| t.start.as_deref()) {
         None => case.capsule.is_none(),
         Some("rest") => true,
         Some("steady") => false,
         Some(other) => return input(format!("time.start = {other:?}: allowed are \"rest\" and \"steady\"")),
     };
-    case.membrane_semi_implicit = match file.time.as_ref().and_then(|t| t.membrane_update.as_deref()) {
+    case.membrane_semi_implicit = match time.and_then(|t| t.membrane_update.as_deref()) {
         Some("semi-implicit") => true,
         None | Some("explicit") => false,
         Some(other) => {
             return input(format!("time.membrane_update = {other:?}: allowed are \"explicit\" and \"semi-implicit\""))
         }
     };
-    case.membrane_iterations = match file.time.as_ref().and_then(|t| t.membrane_iterations) {
+    case.membrane_iterations = match time.and_then(|t| t.membrane_iterations) {
         None => 1,
         Some(k) if (1..=20).contains(&k) => k as usize,
         Some(k) => return input(format!("time.membrane_iterations = {k}: allowed are integers 1 to 20")),
@@ -506,16 +550,14 @@ pub fn validate(file: CaseFile) -> Result<Case> {
     if case.capsule.is_some() && case.time.is_none() {
         return input("[time] is missing: a capsule run is transient; give time.dt and time.t_end");
     }
-    if let (Some(t), Some((dt, _))) = (&file.time, case.time) {
-        let n = case.numerics;
-        case.error_control = validate_error_control(t, dt)?
-            .map(|e| ErrorControl { grow_after: n.grow_after, dt_floor: n.error_dt_floor * dt, ..e });
+    if let (Some(t), Some((dt, _))) = (time, case.time) {
+        case.error_control = validate_error_control(t, dt, &case.numerics)?;
     }
-    Ok(case)
+    Ok(())
 }
 
 /// `time.tolerance`, `time.dt_max`, `time.max_displacement`.
-fn validate_error_control(t: &schema::TimeSection, dt: f64) -> Result<Option<ErrorControl>> {
+fn validate_error_control(t: &schema::TimeSection, dt: f64, n: &Numerics) -> Result<Option<ErrorControl>> {
     let Some(tolerance) = t.tolerance else {
         if t.dt_max.is_some() || t.max_displacement.is_some() {
             return input("time.dt_max / time.max_displacement: only used with error control; give time.tolerance too");
@@ -533,7 +575,7 @@ fn validate_error_control(t: &schema::TimeSection, dt: f64) -> Result<Option<Err
     if !(max_displacement > 0.0 && max_displacement <= 4.0) {
         return input(format!("time.max_displacement = {max_displacement}: element sizes per step; allowed (0, 4]"));
     }
-    Ok(Some(ErrorControl { tolerance, dt_max, max_displacement, grow_after: 10, dt_floor: dt / 16.0 }))
+    Ok(Some(ErrorControl { tolerance, dt_max, max_displacement, grow_after: n.grow_after, dt_floor: n.error_dt_floor * dt }))
 }
 
 /// `[numerics]`: every knob within the range where it means something.
@@ -584,42 +626,10 @@ pub fn check_ranks(case: &Case, ranks: usize) -> Result<()> {
     Ok(())
 }
 
-fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsuleParams> {
+/// Gs (N/m) from exactly one of `capsule.ca_s`, `capsule.gamma` (shear box),
+/// `capsule.shear_modulus`.
+fn validate_stiffness(case: &Case, c: &schema::CapsuleSection, radius: f64, poisson: f64) -> Result<f64> {
     let shear = case.scene == Scene::ShearBox;
-    let radius = if shear {
-        if c.radius_ratio.is_some() {
-            return input("capsule.radius_ratio: not used by scene shear_box (give capsule.radius, default L/16)");
-        }
-        positive("capsule.radius", c.radius.unwrap_or(case.length / 16.0))?
-    } else {
-        if c.radius.is_some() {
-            return input("capsule.radius: channel and capillary scenes take capsule.radius_ratio (ā = a/H0)");
-        }
-        let ratio = positive(
-            "capsule.radius_ratio",
-            required("capsule.radius_ratio", case.scene, c.radius_ratio)?,
-        )?;
-        ratio * case.throat_half_height()
-    };
-    let preinflation = c.preinflation.unwrap_or(0.0);
-    if !(preinflation.is_finite() && (0.0..1.0).contains(&preinflation)) {
-        return input(format!("capsule.preinflation = {preinflation}: must lie in [0, 1)"));
-    }
-    let law = match c.law.as_deref().unwrap_or("hooke") {
-        "hooke" => Law::Hooke,
-        "skalak" => Law::Skalak,
-        "neo_hookean" => Law::NeoHookean,
-        other => {
-            return input(format!(
-                "capsule.law = {other:?}: allowed are \"hooke\", \"skalak\", \"neo_hookean\""
-            ))
-        }
-    };
-    let poisson = c.poisson.unwrap_or(0.5 - 1e-3);
-    if !(poisson.is_finite() && (0.0..0.5).contains(&poisson)) {
-        return input(format!("capsule.poisson = {poisson}: must lie in [0, 0.5)"));
-    }
-    let thickness = positive("capsule.thickness", c.thickness.unwrap_or(1e-5))?;
     let v = case.velocity_scale();
     let mu = case.viscosity;
     let given = [c.ca_s.is_some(), c.gamma.is_some(), c.shear_modulus.is_some()]
@@ -629,18 +639,14 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
     if given != 1 {
         return input("capsule stiffness: give exactly one of capsule.ca_s, capsule.gamma, capsule.shear_modulus");
     }
-    let shear_modulus = if let Some(ca) = c.ca_s {
+    if let Some(ca) = c.ca_s {
         if ca.is_nan() || ca <= 0.0 {
             return input(format!("capsule.ca_s = {ca}: must be > 0 (inf for a zero-stiffness tracer)"));
         }
         if v == 0.0 {
             return input("capsule.ca_s: undefined without flow (mean speed 0); give capsule.shear_modulus");
         }
-        if ca.is_infinite() {
-            0.0
-        } else {
-            mu * case.speed / ca
-        }
+        Ok(if ca.is_infinite() { 0.0 } else { mu * case.speed / ca })
     } else if let Some(gamma) = c.gamma {
         if !shear {
             return input("capsule.gamma: only the shear_box scene takes Γ; use capsule.ca_s");
@@ -648,39 +654,15 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
         let gamma = positive("capsule.gamma", gamma)?;
         // Γ = μ k a / (E h), Gs = E h / (2(1+ν)).
         let eh = mu * case.speed * radius / gamma;
-        eh / (2.0 * (1.0 + poisson))
+        Ok(eh / (2.0 * (1.0 + poisson)))
     } else {
-        positive("capsule.shear_modulus", c.shear_modulus.unwrap_or(0.0))?
-    };
-    let ca_s = if shear_modulus == 0.0 { f64::INFINITY } else { mu * case.speed / shear_modulus };
-    let points = match c.points {
-        None => None,
-        Some(n) if (16..=100_000).contains(&n) => Some(n as usize),
-        Some(n) => return input(format!("capsule.points = {n}: too few or too many; allowed 16..=100000")),
-    };
-    let wall_contact = match c.wall_contact {
-        None => 0.0,
-        Some(v) if shear && v != 0.0 => {
-            return input(format!(
-                "capsule.wall_contact = {v}: the wall repulsion is for the channel and capillary scenes, not shear_box (allowed: 0)"
-            ))
-        }
-        Some(v) if (0.0..=1.0).contains(&v) => v,
-        Some(v) => {
-            return input(format!(
-                "capsule.wall_contact = {v}: the range of the wall repulsion as a fraction of the radial element size; allowed 0 (off) ..= 1"
-            ))
-        }
-    };
-    let bending = match c.bending {
-        None => 0.0,
-        Some(v) if (0.0..=1.0).contains(&v) => v,
-        Some(v) => {
-            return input(format!(
-                "capsule.bending = {v}: the bending modulus k_b/(Gs a²); allowed 0 (none) ..= 1"
-            ))
-        }
-    };
+        positive("capsule.shear_modulus", c.shear_modulus.unwrap_or(0.0))
+    }
+}
+
+/// The capsule centre, and the capsule inside the box or the wall.
+fn validate_center(case: &Case, c: &schema::CapsuleSection, radius: f64) -> Result<[f64; 2]> {
+    let shear = case.scene == Scene::ShearBox;
     let center = if shear {
         [
             c.center_x.unwrap_or(case.length / 2.0),
@@ -726,6 +708,76 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
             }
         }
     }
+    Ok(center)
+}
+
+fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsuleParams> {
+    let shear = case.scene == Scene::ShearBox;
+    let radius = if shear {
+        if c.radius_ratio.is_some() {
+            return input("capsule.radius_ratio: not used by scene shear_box (give capsule.radius, default L/16)");
+        }
+        positive("capsule.radius", c.radius.unwrap_or(case.length / 16.0))?
+    } else {
+        if c.radius.is_some() {
+            return input("capsule.radius: channel and capillary scenes take capsule.radius_ratio (ā = a/H0)");
+        }
+        let ratio = positive(
+            "capsule.radius_ratio",
+            required("capsule.radius_ratio", case.scene, c.radius_ratio)?,
+        )?;
+        ratio * case.throat_half_height()
+    };
+    let preinflation = c.preinflation.unwrap_or(0.0);
+    if !(preinflation.is_finite() && (0.0..1.0).contains(&preinflation)) {
+        return input(format!("capsule.preinflation = {preinflation}: must lie in [0, 1)"));
+    }
+    let law = match c.law.as_deref().unwrap_or("hooke") {
+        "hooke" => Law::Hooke,
+        "skalak" => Law::Skalak,
+        "neo_hookean" => Law::NeoHookean,
+        other => {
+            return input(format!(
+                "capsule.law = {other:?}: allowed are \"hooke\", \"skalak\", \"neo_hookean\""
+            ))
+        }
+    };
+    let poisson = c.poisson.unwrap_or(0.5 - 1e-3);
+    if !(poisson.is_finite() && (0.0..0.5).contains(&poisson)) {
+        return input(format!("capsule.poisson = {poisson}: must lie in [0, 0.5)"));
+    }
+    let thickness = positive("capsule.thickness", c.thickness.unwrap_or(1e-5))?;
+    let shear_modulus = validate_stiffness(case, c, radius, poisson)?;
+    let ca_s = if shear_modulus == 0.0 { f64::INFINITY } else { case.viscosity * case.speed / shear_modulus };
+    let points = match c.points {
+        None => None,
+        Some(n) if (16..=100_000).contains(&n) => Some(n as usize),
+        Some(n) => return input(format!("capsule.points = {n}: too few or too many; allowed 16..=100000")),
+    };
+    let wall_contact = match c.wall_contact {
+        None => 0.0,
+        Some(v) if shear && v != 0.0 => {
+            return input(format!(
+                "capsule.wall_contact = {v}: the wall repulsion is for the channel and capillary scenes, not shear_box (allowed: 0)"
+            ))
+        }
+        Some(v) if (0.0..=1.0).contains(&v) => v,
+        Some(v) => {
+            return input(format!(
+                "capsule.wall_contact = {v}: the range of the wall repulsion as a fraction of the radial element size; allowed 0 (off) ..= 1"
+            ))
+        }
+    };
+    let bending = match c.bending {
+        None => 0.0,
+        Some(v) if (0.0..=1.0).contains(&v) => v,
+        Some(v) => {
+            return input(format!(
+                "capsule.bending = {v}: the bending modulus k_b/(Gs a²); allowed 0 (none) ..= 1"
+            ))
+        }
+    };
+    let center = validate_center(case, c, radius)?;
     let rule = default_points(case, radius, center);
     let points = points.unwrap_or(rule);
     Ok(CapsuleParams {
