@@ -281,34 +281,7 @@ impl FieldWriter {
                     Err(e) => return Err(bad(format!("no dataset {ds} ({e})"))),
                 }
             }
-            let membrane = if g.link_exists("membrane") {
-                let mg = g.group("membrane").map_err(|e| bad(format!("membrane: {e}")))?;
-                let pts = mg.dataset("points").map(|d| d.shape()).map_err(|e| bad(format!("membrane/points: {e}")))?;
-                let conn = mg
-                    .dataset("connectivity")
-                    .map(|d| d.shape())
-                    .map_err(|e| bad(format!("membrane/connectivity: {e}")))?;
-                if pts.len() != 2 || pts[1] != 3 || conn.len() != 2 || conn[1] != 2 {
-                    return Err(bad(format!("membrane shapes points {pts:?}, connectivity {conn:?}")));
-                }
-                let mut fields = Vec::new();
-                for f in mg.member_names().map_err(|e| bad(format!("membrane: {e}")))? {
-                    if RESERVED_MEMBRANE_NAMES.contains(&f.as_str()) {
-                        continue;
-                    }
-                    let sh = mg.dataset(&f).map(|d| d.shape()).map_err(|e| bad(format!("membrane/{f}: {e}")))?;
-                    if !valid_name(&f) {
-                        return Err(bad(format!("membrane point-data name {f:?} is not allowed")));
-                    }
-                    if sh != [pts[0]] {
-                        return Err(bad(format!("membrane/{f} has shape {sh:?}, expected [{}]", pts[0])));
-                    }
-                    fields.push(f);
-                }
-                Some(MembraneInfo { n_points: pts[0], n_segments: conn[0], fields })
-            } else {
-                None
-            };
+            let membrane = stored_membrane(&g, &bad)?;
             steps.push(StepInfo { t: *t, group: name.clone(), membrane });
         }
         let next_index = kept.last().map_or(0, |g| g.0 + 1);
@@ -373,38 +346,7 @@ impl FieldWriter {
         check_finite(&p, "pressure", node_pressure, 1)?;
         check_finite(&p, "cell_pressure", cell_pressure, 1)?;
 
-        let mut mem = None;
-        if let Some(poly) = membrane {
-            let k = poly.points.len();
-            if k < 2 {
-                return Err(OutputError::at(&p, format!("membrane polyline has {k} points (need >= 2)")));
-            }
-            let pts = xyz(poly.points);
-            check_finite(&p, "membrane/points", &pts, 3)?;
-            let mut names: Vec<String> = Vec::new();
-            for (name, data) in &poly.point_data {
-                if !valid_name(name) {
-                    return Err(OutputError::at(
-                        &p,
-                        format!("membrane point-data name {name:?} is not allowed (use [A-Za-z0-9_-], not 'points'/'connectivity')"),
-                    ));
-                }
-                if names.iter().any(|s| s == name) {
-                    return Err(OutputError::at(&p, format!("duplicate membrane point-data name {name:?}")));
-                }
-                let label = format!("membrane/{name}");
-                check_len(&p, &label, data.len(), k)?;
-                check_finite(&p, &label, data, 1)?;
-                names.push(name.to_string());
-            }
-            let nseg = if poly.closed { k } else { k - 1 };
-            let mut conn = Vec::with_capacity(2 * nseg);
-            for s in 0..nseg {
-                conn.push(s as i64);
-                conn.push(((s + 1) % k) as i64);
-            }
-            mem = Some((pts, conn, names, nseg, k));
-        }
+        let mem = membrane.map(|poly| checked_membrane(&p, poly)).transpose()?;
 
         // ---- write
         let group_name = format!("step_{:06}", self.next_index);
@@ -623,6 +565,71 @@ impl Drop for FieldWriter {
     fn drop(&mut self) {
         let _ = self.close_inner();
     }
+}
+
+/// The membrane of a stored snapshot group, checked (None where it has none).
+fn stored_membrane(g: &hdf5::Group, bad: &dyn Fn(String) -> OutputError) -> Result<Option<MembraneInfo>, OutputError> {
+    if !g.link_exists("membrane") {
+        return Ok(None);
+    }
+    let mg = g.group("membrane").map_err(|e| bad(format!("membrane: {e}")))?;
+    let pts = mg.dataset("points").map(|d| d.shape()).map_err(|e| bad(format!("membrane/points: {e}")))?;
+    let conn = mg
+        .dataset("connectivity")
+        .map(|d| d.shape())
+        .map_err(|e| bad(format!("membrane/connectivity: {e}")))?;
+    if pts.len() != 2 || pts[1] != 3 || conn.len() != 2 || conn[1] != 2 {
+        return Err(bad(format!("membrane shapes points {pts:?}, connectivity {conn:?}")));
+    }
+    let mut fields = Vec::new();
+    for f in mg.member_names().map_err(|e| bad(format!("membrane: {e}")))? {
+        if RESERVED_MEMBRANE_NAMES.contains(&f.as_str()) {
+            continue;
+        }
+        let sh = mg.dataset(&f).map(|d| d.shape()).map_err(|e| bad(format!("membrane/{f}: {e}")))?;
+        if !valid_name(&f) {
+            return Err(bad(format!("membrane point-data name {f:?} is not allowed")));
+        }
+        if sh != [pts[0]] {
+            return Err(bad(format!("membrane/{f} has shape {sh:?}, expected [{}]", pts[0])));
+        }
+        fields.push(f);
+    }
+    Ok(Some(MembraneInfo { n_points: pts[0], n_segments: conn[0], fields }))
+}
+
+/// A membrane polyline checked for a snapshot: its points (xyz), connectivity, point-data
+/// names, segment and point counts.
+fn checked_membrane(p: &Path, poly: &Polyline) -> Result<(Vec<f64>, Vec<i64>, Vec<String>, usize, usize), OutputError> {
+    let k = poly.points.len();
+    if k < 2 {
+        return Err(OutputError::at(p, format!("membrane polyline has {k} points (need >= 2)")));
+    }
+    let pts = xyz(poly.points);
+    check_finite(p, "membrane/points", &pts, 3)?;
+    let mut names: Vec<String> = Vec::new();
+    for (name, data) in &poly.point_data {
+        if !valid_name(name) {
+            return Err(OutputError::at(
+                p,
+                format!("membrane point-data name {name:?} is not allowed (use [A-Za-z0-9_-], not 'points'/'connectivity')"),
+            ));
+        }
+        if names.iter().any(|s| s == name) {
+            return Err(OutputError::at(p, format!("duplicate membrane point-data name {name:?}")));
+        }
+        let label = format!("membrane/{name}");
+        check_len(p, &label, data.len(), k)?;
+        check_finite(p, &label, data, 1)?;
+        names.push(name.to_string());
+    }
+    let nseg = if poly.closed { k } else { k - 1 };
+    let mut conn = Vec::with_capacity(2 * nseg);
+    for s in 0..nseg {
+        conn.push(s as i64);
+        conn.push(((s + 1) % k) as i64);
+    }
+    Ok((pts, conn, names, nseg, k))
 }
 
 /// Test fixtures shared with the render check: a curved channel of nex×ney Q2 elements passed
