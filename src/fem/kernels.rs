@@ -126,7 +126,6 @@ fn ns_kernel<const RES: bool, const JAC: bool>(
     let mut res = ElementVector::zeros();
     let mut jac = ElementMatrix::zeros();
     let rho = prm.density;
-    let mu = prm.viscosity;
     let axi = g.geometry == Geometry::Axisymmetric;
     let nq = g.weight.len();
     if let Some(f) = inp.body_force {
@@ -149,88 +148,118 @@ fn ns_kernel<const RES: bool, const JAC: bool>(
             None => 0.0,
         };
 
+        let pt = QuadPoint { w, phi, gr, chi, uq, gu, inv_r, mt, q };
         if RES {
-            let p = eval_pressure(chi, inp.p);
-            // a[c]: everything multiplying φ_k; s[c][d]: everything multiplying ∂_d φ_k.
-            let mut a = [0.0; 2];
-            if let Some(t) = &inp.time {
-                let uo = eval_velocity(phi, t.u_old);
-                a[0] += mt * (uq[0] - uo[0]);
-                a[1] += mt * (uq[1] - uo[1]);
-            }
-            if prm.inertia {
-                for c in 0..2 {
-                    a[c] += rho * (uq[0] * gu[c][0] + uq[1] * gu[c][1]);
-                }
-            }
-            if let Some(f) = inp.body_force {
-                a[0] -= f[q][0];
-                a[1] -= f[q][1];
-            }
-            let mut s = [[0.0; 2]; 2];
-            for c in 0..2 {
-                for d in 0..2 {
-                    s[c][d] = mu * (gu[c][d] + gu[d][c]);
-                }
-                s[c][c] -= p;
-            }
-            let mut div = gu[0][0] + gu[1][1];
-            if axi {
-                // hoop stress τθθ = −p + 2μ v/r, weighted by W_r / r
-                a[1] += (2.0 * mu * uq[1] * inv_r - p) * inv_r;
-                div += uq[1] * inv_r;
-            }
-            for k in 0..9 {
-                for c in 0..2 {
-                    res[2 * k + c] += w * (a[c] * phi[k] + s[c][0] * gr[k][0] + s[c][1] * gr[k][1]);
-                }
-            }
-            for m in 0..3 {
-                res[18 + m] += w * div * chi[m];
-            }
+            residual_at(&pt, prm, inp, axi, &mut res);
         }
-
         if JAC {
-            let hoop = 2.0 * mu * inv_r * inv_r; // 0 in planar
-            for l in 0..9 {
-                // convective transport of φ_l: u·∇φ_l
-                let adv = if prm.inertia { rho * (uq[0] * gr[l][0] + uq[1] * gr[l][1]) } else { 0.0 };
-                for k in 0..9 {
-                    let pkl = phi[k] * phi[l];
-                    let diag = mt * pkl
-                        + adv * phi[k]
-                        + mu * (gr[k][0] * gr[l][0] + gr[k][1] * gr[l][1]);
-                    for c in 0..2 {
-                        for e in 0..2 {
-                            let mut v = mu * gr[l][c] * gr[k][e];
-                            if prm.inertia {
-                                v += rho * pkl * gu[c][e];
-                            }
-                            if c == e {
-                                v += diag;
-                            }
-                            if axi && c == 1 && e == 1 {
-                                v += hoop * pkl;
-                            }
-                            jac[(2 * k + c, 2 * l + e)] += w * v;
-                        }
+            jacobian_at(&pt, prm, axi, &mut jac);
+        }
+    }
+    (res, jac)
+}
+
+/// What one quadrature point of [`ns_kernel`] shares between the residual and the Jacobian.
+struct QuadPoint<'a> {
+    w: f64,
+    phi: &'a [f64; 9],
+    gr: &'a [[f64; 2]; 9],
+    chi: &'a [f64; 3],
+    uq: [f64; 2],
+    gu: [[f64; 2]; 2],
+    /// 1/r (axisymmetric), 0 (planar).
+    inv_r: f64,
+    /// ρ/Δt, 0 for a steady solve.
+    mt: f64,
+    q: usize,
+}
+
+/// One quadrature point's contribution to the residual of eq. 4-4 (weak momentum and
+/// continuity, stress form; the hoop terms in axisymmetric scenes).
+fn residual_at(pt: &QuadPoint, prm: &FluidParams, inp: &ElementInput, axi: bool, res: &mut ElementVector) {
+    let QuadPoint { w, phi, gr, chi, uq, gu, inv_r, mt, q } = *pt;
+    let (rho, mu) = (prm.density, prm.viscosity);
+    let p = eval_pressure(chi, inp.p);
+    // a[c]: everything multiplying φ_k; s[c][d]: everything multiplying ∂_d φ_k.
+    let mut a = [0.0; 2];
+    if let Some(t) = &inp.time {
+        let uo = eval_velocity(phi, t.u_old);
+        a[0] += mt * (uq[0] - uo[0]);
+        a[1] += mt * (uq[1] - uo[1]);
+    }
+    if prm.inertia {
+        for c in 0..2 {
+            a[c] += rho * (uq[0] * gu[c][0] + uq[1] * gu[c][1]);
+        }
+    }
+    if let Some(f) = inp.body_force {
+        a[0] -= f[q][0];
+        a[1] -= f[q][1];
+    }
+    let mut s = [[0.0; 2]; 2];
+    for c in 0..2 {
+        for d in 0..2 {
+            s[c][d] = mu * (gu[c][d] + gu[d][c]);
+        }
+        s[c][c] -= p;
+    }
+    let mut div = gu[0][0] + gu[1][1];
+    if axi {
+        // hoop stress τθθ = −p + 2μ v/r, weighted by W_r / r
+        a[1] += (2.0 * mu * uq[1] * inv_r - p) * inv_r;
+        div += uq[1] * inv_r;
+    }
+    for k in 0..9 {
+        for c in 0..2 {
+            res[2 * k + c] += w * (a[c] * phi[k] + s[c][0] * gr[k][0] + s[c][1] * gr[k][1]);
+        }
+    }
+    for m in 0..3 {
+        res[18 + m] += w * div * chi[m];
+    }
+}
+
+/// One quadrature point's contribution to the Jacobian of [`residual_at`].
+fn jacobian_at(pt: &QuadPoint, prm: &FluidParams, axi: bool, jac: &mut ElementMatrix) {
+    let QuadPoint { w, phi, gr, chi, uq, gu, inv_r, mt, .. } = *pt;
+    let (rho, mu) = (prm.density, prm.viscosity);
+    let hoop = 2.0 * mu * inv_r * inv_r; // 0 in planar
+    for l in 0..9 {
+        // convective transport of φ_l: u·∇φ_l
+        let adv = if prm.inertia { rho * (uq[0] * gr[l][0] + uq[1] * gr[l][1]) } else { 0.0 };
+        for k in 0..9 {
+            let pkl = phi[k] * phi[l];
+            let diag = mt * pkl
+                + adv * phi[k]
+                + mu * (gr[k][0] * gr[l][0] + gr[k][1] * gr[l][1]);
+            for c in 0..2 {
+                for e in 0..2 {
+                    let mut v = mu * gr[l][c] * gr[k][e];
+                    if prm.inertia {
+                        v += rho * pkl * gu[c][e];
                     }
-                }
-            }
-            for k in 0..9 {
-                // divergence of the test/trial function φ_k e_c: ∂_c φ_k (+ φ_k/r for c = r)
-                let dk = [gr[k][0], gr[k][1] + phi[k] * inv_r];
-                for m in 0..3 {
-                    for c in 0..2 {
-                        let v = w * chi[m] * dk[c];
-                        jac[(2 * k + c, 18 + m)] -= v;
-                        jac[(18 + m, 2 * k + c)] += v;
+                    if c == e {
+                        v += diag;
                     }
+                    if axi && c == 1 && e == 1 {
+                        v += hoop * pkl;
+                    }
+                    jac[(2 * k + c, 2 * l + e)] += w * v;
                 }
             }
         }
     }
-    (res, jac)
+    for k in 0..9 {
+        // divergence of the test/trial function φ_k e_c: ∂_c φ_k (+ φ_k/r for c = r)
+        let dk = [gr[k][0], gr[k][1] + phi[k] * inv_r];
+        for m in 0..3 {
+            for c in 0..2 {
+                let v = w * chi[m] * dk[c];
+                jac[(2 * k + c, 18 + m)] -= v;
+                jac[(18 + m, 2 * k + c)] += v;
+            }
+        }
+    }
 }
 
 /// Outlet ("fully developed", SPEC §2, thesis eq. 3-25) boundary residual.
