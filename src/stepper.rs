@@ -72,6 +72,8 @@ pub struct TimeControl {
     pub viscosity: f64,
     /// Error-controlled Δt (`time.tolerance`); None: Δt fixed or cut for stability only.
     pub error: Option<crate::case::ErrorControl>,
+    /// The step budget (`time.max_steps`): step attempts, retries included; None = unlimited.
+    pub max_steps: Option<usize>,
 }
 
 impl TimeControl {
@@ -228,7 +230,7 @@ fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case:
 }
 
 /// How a transient run ended: the clock of the last finished step, and the failure (with
-/// the Δt of the failed attempt) if it did not reach its end.
+/// the Δt of the failed attempt, 0 when none was attempted) if it did not reach its end.
 pub struct Ending {
     pub clock: Clock,
     pub failure: Option<(Error, f64)>,
@@ -251,8 +253,14 @@ pub fn run_transient(
     let x_last = mesh.nodes[mesh.node_index(mesh.node_columns() - 1, 0)][0];
     let outlet_x = x_last - (x_last - mesh.nodes[0][0]) / mesh.nex as f64;
     let mut warner = LimitWarning::new(capsule.as_deref(), ctl);
+    let mut attempts = 0usize;
     while !finished(comm, ctl, &clock, capsule.as_deref(), outlet_x) {
         let step = clock.step + 1;
+        if let Some(budget) = ctl.max_steps.filter(|&b| attempts >= b) {
+            let m = format!("step budget exhausted: time.max_steps = {budget} attempts reached at t = {:.6e} s of t_end = {:.6e} s (Δt {:.3e} s)", clock.t, ctl.t_end, clock.dt);
+            return Ending { clock, failure: Some((Error::Solve(m), 0.0)) };
+        }
+        attempts += 1;
         let limit = stiffness_limit(capsule.as_deref(), ctl);
         let explicit_limit = match capsule.as_deref() {
             Some(c) if !c.semi_implicit => limit,

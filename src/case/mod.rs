@@ -108,6 +108,8 @@ pub struct Case {
     pub membrane_semi_implicit: bool,
     /// `time.membrane_iterations` (1..=20, default 1).
     pub membrane_iterations: usize,
+    /// `time.max_steps`: the step budget (attempts, retries included); None = unlimited.
+    pub max_steps: Option<usize>,
     pub reuse_jacobian: bool,
     pub refresh_after: usize,
     /// Newton tolerance of steady solves (× the impulsive-start residual).
@@ -365,6 +367,7 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         start_rest: true,
         membrane_semi_implicit: false,
         membrane_iterations: 1,
+        max_steps: None,
         reuse_jacobian: solver.reuse_jacobian,
         refresh_after: solver.refresh_after,
         tolerance: solver.tolerance,
@@ -546,6 +549,11 @@ fn validate_time_policy(case: &mut Case, time: Option<&schema::TimeSection>) -> 
         None => 1,
         Some(k) if (1..=20).contains(&k) => k as usize,
         Some(k) => return input(format!("time.membrane_iterations = {k}: allowed are integers 1 to 20")),
+    };
+    case.max_steps = match time.and_then(|t| t.max_steps) {
+        None => None,
+        Some(k) if k >= 1 => Some(k as usize),
+        Some(k) => return input(format!("time.max_steps = {k}: the step budget; allowed are integers ≥ 1")),
     };
     if case.capsule.is_some() && case.time.is_none() {
         return input("[time] is missing: a capsule run is transient; give time.dt and time.t_end");

@@ -151,6 +151,11 @@ pub struct TimeSection {
     /// more for very stiff membranes, up to 20).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub membrane_iterations: Option<i64>,
+    /// Step budget: the most step attempts (retries included) a run may take before it ends
+    /// with exit 3, its outputs flushed (default: none). A sweep's guard against stiff points
+    /// whose Δt collapses.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_steps: Option<i64>,
 }
 
 /// Solver policy (all optional).

@@ -29,6 +29,7 @@ fn time_control(case: &Case) -> TimeControl {
         dt_min: dt * case.numerics.dt_min_fraction,
         viscosity: case.viscosity,
         error: case.error_control,
+        max_steps: case.max_steps,
     }
 }
 
@@ -179,8 +180,10 @@ fn finish(petsc: &Petsc, case: &Case, s: &mut Setup, summary: &mut Summary, init
     if let Some((e, dt)) = ending.failure {
         let t_failed = ending.clock.t + dt;
         summary.diagnosis = tr.sealed(case);
-        summary.failure = Some(format!("{e} (the last snapshot in fields.xdmf, at t = {t_failed:.6e} s, is the failed attempt)"));
-        summary.failed_state_t = Some(t_failed);
+        // dt = 0: no step was attempted (the step budget), the state is the last finished step
+        let state = if dt > 0.0 { "the failed attempt" } else { "the last finished step" };
+        summary.failure = Some(format!("{e} (the last snapshot in fields.xdmf, at t = {t_failed:.6e} s, is {state})"));
+        summary.failed_state_t = (dt > 0.0).then_some(t_failed);
         fields.write(&s.solver, init.capsule.as_ref(), t_failed)?;
         return Err(e);
     }
