@@ -67,6 +67,37 @@ enum Command {
     /// Run a parameter sweep: one `capflow run` per point of SWEEP.toml (a base case, axes of
     /// dotted keys), locally or as a SLURM job array; results in DIR/sweep.csv.
     Sweep(SweepArgs),
+    /// Interpolate the mobility map: f = ΔPc/ΔPmax (with its error estimate and the mean ΔP/ΔPc
+    /// over the passage) at one capsule and throat; PCHIP in ln Ca_s, multilinear in ā, α, β.
+    Mobility(MobilityArgs),
+}
+
+#[derive(clap::Args)]
+struct MobilityArgs {
+    /// Scene: channel or capillary (or constricted_channel, constricted_capillary).
+    #[arg(long)]
+    scene: String,
+    /// Membrane law: hooke or skalak (what the map has).
+    #[arg(long)]
+    law: String,
+    /// Radius ratio ā = a/H0 (capsule radius over the throat half height or radius).
+    #[arg(long, value_name = "A", allow_negative_numbers = true)]
+    radius_ratio: f64,
+    /// Preinflation α = a/a0 − 1.
+    #[arg(long, value_name = "ALPHA", allow_negative_numbers = true)]
+    preinflation: f64,
+    /// Constriction ratio β = H0/Hs (the throat's half height or radius over the inlet's).
+    #[arg(long, value_name = "B", allow_negative_numbers = true)]
+    beta: f64,
+    /// Capillary number Ca_s = μ V̄ / Gs.
+    #[arg(long, value_name = "C", allow_negative_numbers = true)]
+    ca_s: f64,
+    /// The map (CSV; default: data/mobility_map.csv of the source tree).
+    #[arg(long, value_name = "FILE")]
+    map: Option<PathBuf>,
+    /// Print one JSON object instead of the line.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -168,6 +199,7 @@ fn main() {
             cmd_bench(&mesh, steps, dt, repeats, json, &petsc)
         }
         Some(Command::Sweep(a)) => cmd_sweep(a),
+        Some(Command::Mobility(a)) => cmd_mobility(a),
     };
     std::process::exit(code);
 }
@@ -195,6 +227,28 @@ fn cmd_sweep(a: SweepArgs) -> i32 {
         eprintln!("{e}");
         e.exit_code()
     })
+}
+
+/// `capflow mobility`: hand the query to `capflow::mobility`.
+fn cmd_mobility(a: MobilityArgs) -> i32 {
+    let q = capflow::mobility::Query {
+        scene: a.scene,
+        law: a.law,
+        radius_ratio: a.radius_ratio,
+        preinflation: a.preinflation,
+        beta: a.beta,
+        ca_s: a.ca_s,
+    };
+    match capflow::mobility::command(a.map.as_deref(), &q, a.json) {
+        Ok(line) => {
+            println!("{line}");
+            0
+        }
+        Err(e) => {
+            eprintln!("{e}");
+            e.exit_code()
+        }
+    }
 }
 
 fn load_case(path: Option<&Path>, set: &[String]) -> Result<Case> {

@@ -1,0 +1,138 @@
+#!/usr/bin/env python3
+"""Build data/mobility_map.csv, the mobility map f(scene, law, ā, α, β, Ca_s), from the sweeps
+of Tables 5.1 and 5.3 and their error-bar subsets (issue 14; docs/mobility.md).
+
+    scripts/mobility_map.py [--root DIR] [--out data/mobility_map.csv]
+
+Inputs (each DIR/sweep.csv as `capflow sweep` writes it; a missing error sweep leaves the
+estimates empty):
+    data/sweeps/table_5_1, data/sweeps/table_5_3    the map's points
+    data/sweeps/errors_5_1, data/sweeps/errors_5_3  the same points one level finer
+
+Columns: scene, law, radius_ratio, preinflation, beta, ca_s, status (ok | sealed | failed),
+f, f_error, dp_mean_passage_ratio, h_min_over_hs, diagnosis.
+
+The error estimate. A point of a table at mesh size h and its finer rerun at h/r (r = 1.5 for
+the channel, 2 for the capillary; tolerance halved) give, with the first-order convergence
+observed in both resolution studies (docs/performance.md), the table point's error
+    e = |f_h − f_{h/r}| · r / (r − 1)
+(Richardson: f_h = f* + C h). Each pair's relative error e/f_h is carried to every point of
+the same scene and law: a point takes the largest relative error among the pairs of its scene
+and law nearest to it in ln Ca_s, times its own f. The points with a pair of their own use it.
+"""
+import argparse
+import csv
+import math
+import os
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+HEADER = ["scene", "law", "radius_ratio", "preinflation", "beta", "ca_s", "status", "f", "f_error",
+          "dp_mean_passage_ratio", "h_min_over_hs", "diagnosis"]
+AXES = ["radius_ratio", "preinflation", "beta", "ca_s", "law"]
+# (scene, table sweep, error sweep, refinement ratio of the error sweep, the fixed values)
+TABLES = [
+    ("constricted_channel", "table_5_1", "errors_5_1", 1.5, {"law": "hooke"}),
+    ("constricted_capillary", "table_5_3", "errors_5_3", 2.0, {"beta": "0.43"}),
+]
+
+
+def read_sweep(path, fixed):
+    """The rows of DIR/sweep.csv keyed by (ā, α, β, Ca_s, law), axis names without the section."""
+    rows = {}
+    if not os.path.exists(path):
+        return rows
+    with open(path, newline="") as fh:
+        for raw in csv.DictReader(fh):
+            row = {k.split(".")[-1]: v for k, v in raw.items()}
+            for k, v in fixed.items():
+                row.setdefault(k, v)
+            rows[key(row)] = row
+    return rows
+
+
+def key(row):
+    return tuple(float(row[a]) if a != "law" else row[a] for a in AXES)
+
+
+def number(text):
+    try:
+        x = float(text)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def status(row):
+    """ok, sealed or failed, and the diagnosis (empty for ok)."""
+    f = number(row.get("mobility_f"))
+    if row.get("status") == "done" and f is not None:
+        return "ok", ""
+    reason = (row.get("reason") or row.get("status") or "not run").replace(",", ";").replace("\n", " ")
+    return ("sealed" if reason.startswith("sealed throat") else "failed"), reason
+
+
+def pair_errors(table, finer, ratio):
+    """{key: relative error of the table point} from the pairs that both finished."""
+    out = {}
+    for k, fine in finer.items():
+        coarse = table.get(k)
+        fc = number(coarse.get("mobility_f")) if coarse else None
+        ff = number(fine.get("mobility_f"))
+        if fc and ff and status(coarse)[0] == "ok" and status(fine)[0] == "ok":
+            out[k] = abs(fc - ff) * ratio / (ratio - 1.0) / fc
+    return out
+
+
+def relative_error(k, errors):
+    """The rule of the module doc: the point's own pair, else the largest relative error among
+    the pairs of the same law nearest in ln Ca_s."""
+    if k in errors:
+        return errors[k]
+    same = [(abs(math.log(e[3] / k[3])), v) for e, v in errors.items() if e[4] == k[4]]
+    if not same:
+        return None
+    near = min(d for d, _ in same)
+    return max(v for d, v in same if d <= near + 1e-12)
+
+
+def map_rows(root):
+    out = []
+    for scene, table_name, error_name, ratio, fixed in TABLES:
+        table = read_sweep(os.path.join(root, "data", "sweeps", table_name, "sweep.csv"), fixed)
+        finer = read_sweep(os.path.join(root, "data", "sweeps", error_name, "sweep.csv"), fixed)
+        errors = pair_errors(table, finer, ratio)
+        for k in sorted(table, key=lambda k: (k[4], k[0], k[1], k[2], k[3])):
+            row = table[k]
+            st, diagnosis = status(row)
+            f = number(row.get("mobility_f")) if st == "ok" else None
+            rel = relative_error(k, errors) if f is not None else None
+            out.append({
+                "scene": scene, "law": k[4], "radius_ratio": k[0], "preinflation": k[1], "beta": k[2],
+                "ca_s": k[3], "status": st, "f": "" if f is None else repr(f),
+                "f_error": "" if rel is None else f"{rel * f:.3e}",
+                "dp_mean_passage_ratio": row.get("dp_mean_passage_ratio", "") if st == "ok" else "",
+                "h_min_over_hs": row.get("h_min_over_hs", ""), "diagnosis": diagnosis,
+            })
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--root", default=ROOT, help="the repository (default: this script's)")
+    ap.add_argument("--out", default=None, help="default ROOT/data/mobility_map.csv")
+    a = ap.parse_args()
+    rows = map_rows(a.root)
+    if not rows:
+        sys.exit("mobility_map: no sweep.csv under data/sweeps/table_5_1 or table_5_3")
+    out = a.out or os.path.join(a.root, "data", "mobility_map.csv")
+    with open(out, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=HEADER, lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+    counts = {s: sum(r["status"] == s for r in rows) for s in ("ok", "sealed", "failed")}
+    print(f"wrote {out}: {len(rows)} rows, {counts}")
+
+
+if __name__ == "__main__":
+    main()
