@@ -133,38 +133,55 @@ def key(x):
     return float(f"{x:.12g}")
 
 
+def pchip_runs(ca, m, f, breaks):
+    """The runs of consecutive nodes not in `breaks`: (run index per node, -1 for none;
+    [(PCHIP of m, PCHIP of f) in ln Ca_s per run of two or more nodes])."""
+    run_of = np.full(ca.size, -1)
+    interps = []
+    i = 0
+    while i < ca.size:
+        if breaks[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < ca.size and not breaks[j + 1]:
+            j += 1
+        if j > i:
+            x = np.log(ca[i:j + 1])
+            interps.append((PchipInterpolator(x, m[i:j + 1]), PchipInterpolator(x, f[i:j + 1])))
+            run_of[i:j + 1] = len(interps) - 1
+        i = j + 1
+    return run_of, interps
+
+
 class Corner:
-    """One (a_bar, alpha) node's column in Ca_s: nodes sorted by Ca_s (failed ones dropped),
-    each ok (with m and f) or sealed; evaluated as the module docstring says."""
+    """One (a_bar, alpha) node's column in Ca_s, evaluated as the module docstring says.
+
+    `nodes` are (Ca_s, status, m, f), status "ok" (with m and f), "sealed" or "failed". The
+    failed nodes are dropped from the column (self.ca, self.sealed, ...). Between two ok nodes
+    that are neighbours in the full column, the PCHIP of their run of consecutive ok nodes in
+    the full column (capflow mobility's rule); across failed nodes, the PCHIP of their run in
+    the column without the failed nodes."""
 
     def __init__(self, nodes, where):
-        nodes = sorted(nodes)
-        ca = [n[0] for n in nodes]
-        if len(set(ca)) != len(ca):
+        full = sorted(nodes, key=lambda n: n[0])
+        ca_full = np.array([n[0] for n in full])
+        if np.unique(ca_full).size != ca_full.size:
             raise MapError(f"{where}: two nodes at the same Ca_s")
-        self.ca = np.array(ca)
-        self.sealed = np.array([n[1] for n in nodes], dtype=bool)
-        self.m = np.array([np.nan if n[1] else n[2] for n in nodes])
-        self.f = np.array([np.nan if n[1] else n[3] for n in nodes])
+        status = [n[1] for n in full]
+        m_full = np.array([n[2] if n[1] == "ok" else np.nan for n in full])
+        f_full = np.array([n[3] if n[1] == "ok" else np.nan for n in full])
+        self.index = np.array([k for k, st in enumerate(status) if st != "failed"], dtype=int)
+        if self.index.size == 0:
+            raise MapError(f"{where}: no ok node with f and dp_mean_passage_ratio")
+        self.ca, self.m, self.f = ca_full[self.index], m_full[self.index], f_full[self.index]
+        self.sealed = np.array([status[k] == "sealed" for k in self.index], dtype=bool)
         self.ok = np.flatnonzero(~self.sealed)
         if self.ok.size == 0:
-            raise MapError(f"{where}: no ok node")
-        # PCHIP per run of consecutive ok nodes; run_of[i] = the run's index, -1 for none
-        self.run_of = np.full(len(nodes), -1)
-        self.runs = []
-        i = 0
-        while i < len(nodes):
-            if self.sealed[i]:
-                i += 1
-                continue
-            j = i
-            while j + 1 < len(nodes) and not self.sealed[j + 1]:
-                j += 1
-            if j > i:
-                x = np.log(self.ca[i:j + 1])
-                self.runs.append((PchipInterpolator(x, self.m[i:j + 1]), PchipInterpolator(x, self.f[i:j + 1])))
-                self.run_of[i:j + 1] = len(self.runs) - 1
-            i = j + 1
+            raise MapError(f"{where}: no ok node with f and dp_mean_passage_ratio")
+        strict_full, self.strict = pchip_runs(ca_full, m_full, f_full, np.array([st != "ok" for st in status]))
+        self.strict_of = strict_full[self.index]
+        self.loose_of, self.loose = pchip_runs(self.ca, self.m, self.f, self.sealed)
         # the tail beyond the highest ok node
         n = self.ok[-1]
         prev = self.ok[-2] if self.ok.size > 1 else None
@@ -203,10 +220,12 @@ class Corner:
         node_ok = on_node & ~sealed
         m[node_ok], f[node_ok] = self.m[i[node_ok]], self.f[i[node_ok]]
         interp = between & ~sealed
-        for r, (pm, pf) in enumerate(self.runs):
-            sel = interp & (self.run_of[i] == r)
-            x = np.log(ca[sel])
-            m[sel], f[sel] = pm(x), pf(x)
+        neighbours = self.index[j] == self.index[i] + 1
+        for runs, run_of, use in ((self.strict, self.strict_of, neighbours), (self.loose, self.loose_of, ~neighbours)):
+            for r, (pm, pf) in enumerate(runs):
+                sel = interp & use & (run_of[i] == r)
+                x = np.log(ca[sel])
+                m[sel], f[sel] = pm(x), pf(x)
         if above.any():
             ca_n, em, pm_, ef, pf_ = self.tail
             s = ca[above] / ca_n
@@ -247,19 +266,16 @@ class MobilityMap:
             c = (key(float(r["radius_ratio"])), key(float(r["preinflation"])))
             ca, status = float(r["ca_s"]), r["status"]
             m, f = number(r["dp_mean_passage_ratio"]), number(r["f"])
-            if status == "ok" and m is not None and f is not None:
-                nodes.setdefault(c, []).append((ca, False, m, f))
-            elif status == "sealed":
-                nodes.setdefault(c, []).append((ca, True, None, None))
-            elif status not in ("ok", "failed"):
+            if status not in ("ok", "sealed", "failed"):
                 raise MapError(f"{source}: unknown status {status!r}")
-            else:
-                nodes.setdefault(c, [])
+            if status == "ok" and (m is None or f is None):
+                status = "failed"          # an ok node without m or f counts as failed
+            nodes.setdefault(c, []).append((ca, status, m, f))
         self.radius_ratios = np.array(sorted({c[0] for c in nodes}))
         self.preinflations = np.array(sorted({c[1] for c in nodes}))
         self.nodes = nodes
         self.corners = {}
-        ok_ca = [n[0] for ns in nodes.values() for n in ns if not n[1]]
+        ok_ca = [n[0] for ns in nodes.values() for n in ns if n[1] == "ok"]
         if not ok_ca:
             raise MapError(f"{source}: {scene}/{law} has no ok node with f and dp_mean_passage_ratio")
         self.ca_range = (min(ok_ca), max(ok_ca))
@@ -293,7 +309,7 @@ class MobilityMap:
         A = self.radius_ratios
         x = np.clip(abar, A[0], A[-1])
         m_excess = np.zeros_like(abar)
-        f_excess = np.zeros_like(abar)
+        f_blend = np.zeros_like(abar)
         vote = np.zeros_like(abar)
         for q, wq in self.alpha_weights(alpha).items():
             for a in A:
@@ -303,7 +319,7 @@ class MobilityMap:
                     continue
                 mc, fc, sc = self.corner(a, q)(ca[sel])
                 m_excess[sel] += w[sel] * (mc - 1.0)
-                f_excess[sel] += w[sel] * (1.0 / fc - 1.0)
+                f_blend[sel] += w[sel] * fc
                 vote[sel] += w[sel] * sc
         sealed = vote >= 0.5
         small = abar < A[0]
@@ -314,7 +330,7 @@ class MobilityMap:
         sealed &= ~small
         if above == "seal":
             sealed |= abar > A[-1]
-        return 1.0 + scale * m_excess, 1.0 / (1.0 + scale * f_excess), sealed
+        return 1.0 + scale * m_excess, 1.0 / (1.0 + scale * (1.0 / f_blend - 1.0)), sealed
 
 
 # ---------------------------------------------------------------------------------------------
@@ -376,7 +392,7 @@ def solve(pn, phase, g, dp):
     sf.run(solver=op.solvers.ScipySpsolve())
     p = np.array(sf["pore.pressure"])
     q = float(sf.rate(pores=pn.pores("xmin"))[0])
-    pn.project.purge_object(sf)
+    pn.project.remove(sf)  # the project is a list of its objects
     return p, abs(q)
 
 
@@ -419,33 +435,39 @@ def study(args, mmap):
     r_t = pn["throat.diameter"] / 2
     nx, ny, nz = args.shape
     length, area = (nx - 1) * args.spacing, ny * nz * args.spacing ** 2
-    p1, q1 = solve(pn, phase, g0, 1.0)          # unit dP: the flow is linear in dP
-    dp = args.velocity * area / q1                 # dP that gives the injection velocity U
-    k0 = permeability(q1 * dp, args.viscosity, length, area, dp)
+    # every solve is at dP = 1 Pa: the flow is linear in dP, scaled by dp to the velocity U
+    p1, q1 = solve(pn, phase, g0, 1.0)
+    dp = args.velocity * area / q1
+    k0 = permeability(q1, args.viscosity, length, area, 1.0)
     q_single = throat_flows(pn.conns, g0, p1) * dp
     volumes = conduit_volumes(pn)
-    results = [one_modulus(gs, args, mmap, pn, phase, g0, r_t, q_single, volumes, dp, k0, length, area)
-               for gs in args.modulus]
+    results = []
+    for gs in args.modulus:
+        r = one_modulus(gs, args, mmap, pn, phase, g0, r_t, q_single, volumes, dp)
+        r["k"] = permeability(r.pop("q_unit"), args.viscosity, length, area, 1.0)
+        r["k_over_k0"] = r["k"] / k0
+        results.append(r)
+    flowing = q_single > 0
+    mu_v = local_parameters(q_single[flowing], r_t[flowing], 0.0, mmap.beta, args.viscosity, 1.0)[1]
     network = {"shape": list(args.shape), "spacing": args.spacing, "pores": int(pn.Np), "throats": int(pn.Nt),
                "throat_radius_median": float(np.median(r_t)), "throat_radius_min": float(r_t.min()),
                "throat_radius_max": float(r_t.max()), "pore_radius_max": float(pn["pore.diameter"].max() / 2),
-               "dp": dp, "k0": k0,
-               "mu_v_median": float(np.median(local_parameters(q_single, r_t, 0, mmap.beta, args.viscosity, 1.0)[1]))}
+               "dp": dp, "k0": k0, "mu_v_min": float(mu_v.min()), "mu_v_median": float(np.median(mu_v))}
     return network, results
 
 
-def one_modulus(gs, args, mmap, pn, phase, g0, r_t, q_single, volumes, dp, k0, length, area):
-    """K/K0 and the throat statistics for surface modulus gs."""
+def one_modulus(gs, args, mmap, pn, phase, g0, r_t, q_single, volumes, dp):
+    """The throat statistics and the total flow at dP = 1 Pa (q_unit) for surface modulus gs."""
     q_t = q_single
     for _ in range(args.passes):
-        abar, ca = local_parameters(q_t, r_t, args.capsule_radius, mmap.beta, args.viscosity, gs)
-        phi = occupancy(q_t, volumes, args.occupancy, args.concentration)
+        q_used = q_t
+        abar, ca = local_parameters(q_used, r_t, args.capsule_radius, mmap.beta, args.viscosity, gs)
+        phi = occupancy(q_used, volumes, args.occupancy, args.concentration)
         m, f, sealed = mmap(abar, args.preinflation, np.maximum(ca, 1e-300), args.below_map, args.above_map)
         g = reduced_conductance(g0, phi, m, sealed)
-        p, q = solve(pn, phase, g, dp)
-        q_t = throat_flows(pn.conns, g, p)
-    k = permeability(q, args.viscosity, length, area, dp)
-    flowing = q_t > 0
+        p, q = solve(pn, phase, g, 1.0)
+        q_t = throat_flows(pn.conns, g, p) * dp
+    flowing = q_used > 0
     blocking = (phi > 0) & (sealed | (m > 1.0 + args.blocking_threshold))
     open_blocking = blocking & ~sealed
     nt = float(pn.Nt)
@@ -461,7 +483,7 @@ def one_modulus(gs, args, mmap, pn, phase, g0, r_t, q_single, volumes, dp, k0, l
         "fraction_ca_s_below_map": float((ca < lo).sum() / nt), "fraction_ca_s_above_map": float((ca > hi).sum() / nt),
         "m_median_blocking": float(np.median(m[open_blocking])) if open_blocking.any() else None,
         "f_median_blocking": float(np.median(f[open_blocking])) if open_blocking.any() else None,
-        "k": k, "k_over_k0": k / k0,
+        "q_unit": q,
     }
 
 

@@ -74,6 +74,8 @@ pub struct TimeControl {
     pub error: Option<crate::case::ErrorControl>,
     /// The step budget (`time.max_steps`): step attempts, retries included; None = unlimited.
     pub max_steps: Option<usize>,
+    /// The wall-time budget of the loop (`time.max_wall`, s); None = unlimited.
+    pub max_wall: Option<f64>,
 }
 
 impl TimeControl {
@@ -229,6 +231,28 @@ fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case:
     }
 }
 
+/// What a run has spent of `time.max_steps` and `time.max_wall`.
+struct Budget {
+    attempts: usize,
+    started: Instant,
+}
+
+impl Budget {
+    /// Count the next attempt; the message ending the run when a budget is spent. The wall
+    /// time is rank 0's, broadcast, so every rank stops at the same step.
+    fn spent(&mut self, comm: &SimpleCommunicator, ctl: &TimeControl, clock: &Clock) -> Option<String> {
+        let at = format!("at t = {:.6e} s of t_end = {:.6e} s (Δt {:.3e} s)", clock.t, ctl.t_end, clock.dt);
+        if let Some(b) = ctl.max_steps.filter(|&b| self.attempts >= b) {
+            return Some(format!("step budget exhausted: time.max_steps = {b} attempts reached {at}"));
+        }
+        self.attempts += 1;
+        let wall = ctl.max_wall?;
+        let mut elapsed = self.started.elapsed().as_secs_f64();
+        comm.process_at_rank(0).broadcast_into(&mut elapsed);
+        (elapsed > wall).then(|| format!("wall-time budget exhausted: time.max_wall = {wall} s reached {at}"))
+    }
+}
+
 /// How a transient run ended: the clock of the last finished step, and the failure (with
 /// the Δt of the failed attempt, 0 when none was attempted) if it did not reach its end.
 pub struct Ending {
@@ -253,14 +277,12 @@ pub fn run_transient(
     let x_last = mesh.nodes[mesh.node_index(mesh.node_columns() - 1, 0)][0];
     let outlet_x = x_last - (x_last - mesh.nodes[0][0]) / mesh.nex as f64;
     let mut warner = LimitWarning::new(capsule.as_deref(), ctl);
-    let mut attempts = 0usize;
+    let mut budget = Budget { attempts: 0, started: Instant::now() };
     while !finished(comm, ctl, &clock, capsule.as_deref(), outlet_x) {
         let step = clock.step + 1;
-        if let Some(budget) = ctl.max_steps.filter(|&b| attempts >= b) {
-            let m = format!("step budget exhausted: time.max_steps = {budget} attempts reached at t = {:.6e} s of t_end = {:.6e} s (Δt {:.3e} s)", clock.t, ctl.t_end, clock.dt);
+        if let Some(m) = budget.spent(comm, ctl, &clock) {
             return Ending { clock, failure: Some((Error::Solve(m), 0.0)) };
         }
-        attempts += 1;
         let limit = stiffness_limit(capsule.as_deref(), ctl);
         let explicit_limit = match capsule.as_deref() {
             Some(c) if !c.semi_implicit => limit,

@@ -273,3 +273,24 @@ fn membrane_points_follow_the_mesh() {
     let o = capflow(1, &["check", &case("straight_capillary_coarse.toml"), "--set", "mesh.nex=174", "--set", "mesh.ney=20"]);
     assert!(!String::from_utf8_lossy(&o.stderr).contains("warning"), "a soft capsule is not warned about");
 }
+
+#[test]
+fn run_budgets_out_of_range() {
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.max_steps=0"], 2, "time.max_steps = 0: the step budget; allowed are integers ≥ 1");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.max_wall=-1"], 2, "time.max_wall = -1");
+}
+
+/// A spent step budget ends the run with exit 3 after writing the finished steps: the series
+/// has exactly `time.max_steps` rows, the summary names the budget and its f is of those steps.
+#[test]
+fn a_spent_step_budget_ends_with_exit_3_and_the_finished_steps_written() {
+    let out = out_dir("step_budget");
+    let o = out.display().to_string();
+    expect_exit(1, &["run", &case("constricted_channel_coarse.toml"), "--set", "time.max_steps=12", "--out", &o], 3, "time.max_steps = 12 attempts");
+    let (_, rows) = series(&out);
+    assert_eq!(rows.len(), 12);
+    let s = summary(&out);
+    assert!(s["failure"].as_str().unwrap().contains("the last finished step"), "{}", s["failure"]);
+    assert!((num(&s, "t_final") - 0.012).abs() < 1e-12, "t_final {}", s["t_final"]);
+    assert!(s["failed_state_t"].is_null());
+}

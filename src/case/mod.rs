@@ -110,6 +110,8 @@ pub struct Case {
     pub membrane_iterations: usize,
     /// `time.max_steps`: the step budget (attempts, retries included); None = unlimited.
     pub max_steps: Option<usize>,
+    /// `time.max_wall`: the wall-time budget of the time loop (s); None = unlimited.
+    pub max_wall: Option<f64>,
     pub reuse_jacobian: bool,
     pub refresh_after: usize,
     /// Newton tolerance of steady solves (× the impulsive-start residual).
@@ -368,6 +370,7 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         membrane_semi_implicit: false,
         membrane_iterations: 1,
         max_steps: None,
+        max_wall: None,
         reuse_jacobian: solver.reuse_jacobian,
         refresh_after: solver.refresh_after,
         tolerance: solver.tolerance,
@@ -554,6 +557,11 @@ fn validate_time_policy(case: &mut Case, time: Option<&schema::TimeSection>) -> 
         None => None,
         Some(k) if k >= 1 => Some(k as usize),
         Some(k) => return input(format!("time.max_steps = {k}: the step budget; allowed are integers ≥ 1")),
+    };
+    case.max_wall = match time.and_then(|t| t.max_wall) {
+        None => None,
+        Some(w) if w > 0.0 && w.is_finite() => Some(w),
+        Some(w) => return input(format!("time.max_wall = {w}: the wall-time budget in seconds; allowed > 0, finite")),
     };
     if case.capsule.is_some() && case.time.is_none() {
         return input("[time] is missing: a capsule run is transient; give time.dt and time.t_end");

@@ -156,6 +156,10 @@ pub struct TimeSection {
     /// whose Δt collapses.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_steps: Option<i64>,
+    /// Wall-time budget (s) of the time loop: past it the run ends as with `max_steps`
+    /// (default: none). Not deterministic: the point it stops at depends on the machine.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_wall: Option<f64>,
 }
 
 /// Solver policy (all optional).

@@ -264,3 +264,65 @@ pub fn command(map_path: Option<&Path>, q: &Query, json: bool) -> Result<String>
     let a = interpolate(&map, q)?;
     Ok(if json { a.to_json().to_string() } else { a.line() })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One capillary column (ā = 1.63, α = 0.1, β = 0.43) with the given Ca_s nodes and rows
+    /// `status,f`.
+    fn column_map(nodes: &[(f64, &str)]) -> Map {
+        let mut s = String::from("scene,law,radius_ratio,preinflation,beta,ca_s,status,f,diagnosis\n");
+        for (ca, rest) in nodes {
+            s += &format!("constricted_capillary,hooke,1.63,0.1,0.43,{ca},{rest},why\n");
+        }
+        map::parse(&s, "t.csv").unwrap()
+    }
+
+    fn at(ca_s: f64) -> Query {
+        Query { scene: "capillary".into(), law: "hooke".into(), radius_ratio: 1.63, preinflation: 0.1, beta: 0.43, ca_s }
+    }
+
+    #[test]
+    fn interpolation_is_pchip_in_ln_ca_s_over_the_ok_run() {
+        let nodes = [(0.005, "sealed,"), (0.01, "ok,0.5"), (0.03, "ok,0.6"), (0.1, "ok,0.8"), (0.3, "ok,0.85")];
+        let m = column_map(&nodes);
+        let x: Vec<f64> = [0.01f64, 0.03, 0.1, 0.3].iter().map(|c| c.ln()).collect();
+        let p = pchip::Pchip::new(&x, &[0.5, 0.6, 0.8, 0.85]);
+        for ca in [0.012, 0.02, 0.05, 0.2, 0.29] {
+            let a = interpolate(&m, &at(ca)).unwrap();
+            assert!((a.f - p.eval(ca.ln())).abs() < 1e-15, "{ca}: {} vs {}", a.f, p.eval(ca.ln()));
+            assert_eq!(a.f_error, None);
+        }
+        assert_eq!(interpolate(&m, &at(0.01)).unwrap().f, 0.5);
+        let e = interpolate(&m, &at(0.007)).unwrap_err().to_string();
+        assert!(e.contains("Ca_s = 0.005 (line 2) is sealed: why"), "{e}");
+    }
+
+    #[test]
+    fn a_failed_node_splits_the_column() {
+        let nodes = [(0.01, "ok,0.5"), (0.03, "ok,0.6"), (0.1, "failed,"), (0.3, "ok,0.85"), (1.0, "ok,0.9")];
+        let m = column_map(&nodes);
+        // between 0.3 and 1 only those two nodes are ok: the straight line in ln Ca_s
+        let t = (0.5f64.ln() - 0.3f64.ln()) / (1.0f64.ln() - 0.3f64.ln());
+        let a = interpolate(&m, &at(0.5)).unwrap();
+        assert!((a.f - (0.85 + t * 0.05)).abs() < 1e-15, "{}", a.f);
+        let e = interpolate(&m, &at(0.05)).unwrap_err().to_string();
+        assert!(e.contains("Ca_s = 0.1 (line 4) is failed"), "{e}");
+    }
+
+    #[test]
+    fn duplicate_nodes_are_refused() {
+        let m = column_map(&[(0.01, "ok,0.5"), (0.01, "ok,0.6")]);
+        let e = interpolate(&m, &at(0.01)).unwrap_err().to_string();
+        assert!(e.contains("line 3 repeats the node of line 2"), "{e}");
+    }
+
+    #[test]
+    fn two_significant_digits() {
+        assert_eq!(two_digits(0.0021), "0.0021");
+        assert_eq!(two_digits(0.012), "0.012");
+        assert_eq!(two_digits(1.5), "1.5");
+        assert_eq!(two_digits(23.4), "23");
+    }
+}

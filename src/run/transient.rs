@@ -30,6 +30,7 @@ fn time_control(case: &Case) -> TimeControl {
         viscosity: case.viscosity,
         error: case.error_control,
         max_steps: case.max_steps,
+        max_wall: case.max_wall,
     }
 }
 
