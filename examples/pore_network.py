@@ -31,9 +31,10 @@ of the constricted capillary).
 Map. m = mean dP/dPc over a passage (`dp_mean_passage_ratio`) and f = dPc/dPmax, from the
 map's rows of the scene, law and beta: at each (a_bar, alpha) node (a "corner") monotone PCHIP
 in ln Ca_s (scipy `PchipInterpolator`) over the corner's run of consecutive ok nodes that
-holds the two nodes bracketing Ca_s, then linear in a_bar and in alpha (the rule of
-`capflow mobility`). Failed nodes, and ok nodes without dp_mean_passage_ratio, are dropped
-(`capflow mobility` refuses a query next to them). Outside what the map answers:
+holds the two nodes bracketing Ca_s, then linear in a_bar and in alpha: the rule of
+`capflow mobility`, and its numbers wherever it answers. Failed nodes, and ok nodes without
+dp_mean_passage_ratio, are dropped: between the two ok nodes around them (where `capflow
+mobility` refuses) the PCHIP of the corner's column without them. Outside what the map answers:
   - Ca_s next to a sealed node of a corner (bracketed by it, or below a sealed lowest node):
     that corner says sealed, with the values of its nearest ok node; the throat is sealed
     when the corners saying so carry at least half of the interpolation weight.
@@ -46,8 +47,8 @@ holds the two nodes bracketing Ca_s, then linear in a_bar and in alpha (the rule
   - a_bar below the smallest mapped a_min: `--below-map ramp` (default): the excesses of a_min
     at the same Ca_s times (a_bar - 1)/(a_min - 1), none for a_bar <= 1 (a capsule no larger
     than the throat passes freely), never sealed; `free`: no blocking (m = f = 1).
-  - a_bar above the largest mapped a_max: `--above-map clip` (default): the values of a_max
-    (a lower bound); `seal`: sealed.
+  - a_bar above the largest mapped a_max: the values of a_max (clipped: a lower bound on the
+    blocking by larger capsules).
   - alpha or beta outside the map's range, or off the node of a one-node axis: refused.
 
 Conductance. A conduit that holds a capsule for the fraction phi_t of the time has the mean
@@ -64,6 +65,8 @@ K/K0. With the g_t the pressure is solved again at the same dP: K/K0 = Q/Q0. `--
 (default 1) repeats N - 1 times: the throat flows of the reduced network at the same U give new
 Ca_s, m_t and g_t (from g0), a fixed-point iteration toward a self-consistent state. A throat
 blocks when it holds a capsule (phi_t > 0) and is sealed or has m_t > 1 + `--blocking-threshold`.
+Throat statistics (median Ca_s, fractions) are over the throats that carry flow (those inside a
+face at fixed pressure carry none).
 
 Limits that follow: Gs -> 0 (Ca_s -> oo) gives K/K0 -> 1; phi = 0 gives K/K0 = 1 exactly;
 K/K0 falls as Gs rises wherever m falls with Ca_s. The planar `constricted_channel` map can
@@ -302,7 +305,7 @@ class MobilityMap:
         w = {q: float(np.interp(alpha, p, (p == q).astype(float))) for q in p}
         return {q: v for q, v in w.items() if v > 0}
 
-    def __call__(self, abar, alpha, ca, below="ramp", above="clip"):
+    def __call__(self, abar, alpha, ca, below="ramp"):
         """(m, f, sealed) per throat at radius ratios `abar`, preinflation `alpha` and Ca_s
         `ca` (> 0), with the rules of the module docstring."""
         abar = np.asarray(abar, dtype=float)
@@ -328,8 +331,6 @@ class MobilityMap:
         else:
             scale = np.where(small, np.clip((abar - 1.0) / (A[0] - 1.0), 0.0, 1.0), 1.0)
         sealed &= ~small
-        if above == "seal":
-            sealed |= abar > A[-1]
         return 1.0 + scale * m_excess, 1.0 / (1.0 + scale * (1.0 / f_blend - 1.0)), sealed
 
 
@@ -463,24 +464,27 @@ def one_modulus(gs, args, mmap, pn, phase, g0, r_t, q_single, volumes, dp):
         q_used = q_t
         abar, ca = local_parameters(q_used, r_t, args.capsule_radius, mmap.beta, args.viscosity, gs)
         phi = occupancy(q_used, volumes, args.occupancy, args.concentration)
-        m, f, sealed = mmap(abar, args.preinflation, np.maximum(ca, 1e-300), args.below_map, args.above_map)
+        m, f, sealed = mmap(abar, args.preinflation, np.maximum(ca, 1e-300), args.below_map)
         g = reduced_conductance(g0, phi, m, sealed)
         p, q = solve(pn, phase, g, 1.0)
         q_t = throat_flows(pn.conns, g, p) * dp
     flowing = q_used > 0
     blocking = (phi > 0) & (sealed | (m > 1.0 + args.blocking_threshold))
     open_blocking = blocking & ~sealed
-    nt = float(pn.Nt)
     lo, hi = mmap.ca_range
+
+    def share(mask):
+        return float((mask & flowing).sum() / flowing.sum())
+
     return {
         "modulus": gs,
         "ca_s_min": float(ca[flowing].min()), "ca_s_median": float(np.median(ca[flowing])),
         "ca_s_max": float(ca[flowing].max()),
-        "occupancy_mean": float(phi.mean()),
-        "fraction_blocking": float(blocking.sum() / nt), "fraction_sealed": float((sealed & (phi > 0)).sum() / nt),
-        "fraction_radius_ratio_below_map": float((abar < mmap.radius_ratios[0]).sum() / nt),
-        "fraction_radius_ratio_above_map": float((abar > mmap.radius_ratios[-1]).sum() / nt),
-        "fraction_ca_s_below_map": float((ca < lo).sum() / nt), "fraction_ca_s_above_map": float((ca > hi).sum() / nt),
+        "throats_with_flow": int(flowing.sum()), "occupancy_mean": float(phi[flowing].mean()),
+        "fraction_blocking": share(blocking), "fraction_sealed": share(sealed & (phi > 0)),
+        "fraction_radius_ratio_below_map": share(abar < mmap.radius_ratios[0]),
+        "fraction_radius_ratio_above_map": share(abar > mmap.radius_ratios[-1]),
+        "fraction_ca_s_below_map": share(ca < lo), "fraction_ca_s_above_map": share(ca > hi),
         "m_median_blocking": float(np.median(m[open_blocking])) if open_blocking.any() else None,
         "f_median_blocking": float(np.median(f[open_blocking])) if open_blocking.any() else None,
         "q_unit": q,
@@ -540,7 +544,6 @@ def parse(argv):
     occ.add_argument("--concentration", type=float, default=None,
                      help="capsule number concentration C [1/m^3]: phi_t = min(1, C V_t)")
     ap.add_argument("--below-map", choices=["ramp", "free"], default="ramp", help="a_bar below the map (default ramp)")
-    ap.add_argument("--above-map", choices=["clip", "seal"], default="clip", help="a_bar above the map (default clip)")
     ap.add_argument("--passes", type=int, default=1, help="solves per modulus (>1: self-consistent flows; default 1)")
     ap.add_argument("--blocking-threshold", type=float, default=0.01, help="m - 1 above which a throat blocks (0.01)")
     ap.add_argument("--plot", metavar="PNG", help="plot K/K0 against Gs")
@@ -571,6 +574,10 @@ def parse(argv):
 
 def main(argv=None):
     args = parse(sys.argv[1:] if argv is None else argv)
+    if not os.path.exists(args.map):
+        print(f"pore_network.py: --map {args.map} does not exist (data/mobility_map.csv is built from the "
+              "parameter sweeps by scripts/mobility_map.py); pass --map FILE", file=sys.stderr)
+        return 2
     try:
         mmap = MobilityMap(read_map(args.map), args.scene, args.law, args.beta, args.map)
         network, results = study(args, mmap)
@@ -585,7 +592,7 @@ def main(argv=None):
         "capsule": {"radius": args.capsule_radius, "preinflation": args.preinflation, "law": args.law},
         "flow": {"viscosity": args.viscosity, "velocity": args.velocity, "occupancy": args.occupancy,
                  "concentration": args.concentration, "passes": args.passes,
-                 "below_map": args.below_map, "above_map": args.above_map},
+                 "below_map": args.below_map},
         "network": network,
         "results": results,
     }

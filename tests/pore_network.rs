@@ -12,7 +12,8 @@ use common::{root, session_command, Guarded};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
-use std::sync::OnceLock;
+use std::collections::HashMap;
+use std::sync::{Mutex, OnceLock};
 
 const SHAPE: [&str; 3] = ["4", "4", "4"];
 
@@ -49,6 +50,20 @@ fn example(map: &Path, args: &[&str]) -> Value {
     all.push("--json");
     let text = example_text(map, &all);
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("pore_network.py printed no JSON ({e}):\n{text}"))
+}
+
+/// The run at Gs = 1 N/m with `args`, once per map and arguments: its network's
+/// modulus-independent scales (mu V_t of the throats) and the map's Ca_s range.
+fn reference(map: &Path, args: &[&str]) -> Value {
+    static RUNS: OnceLock<Mutex<HashMap<String, Value>>> = OnceLock::new();
+    let key = format!("{} {args:?}", map.display());
+    let runs = RUNS.get_or_init(|| Mutex::new(HashMap::new()));
+    if let Some(v) = runs.lock().expect("reference runs").get(&key) {
+        return v.clone();
+    }
+    let v = example(map, &[args, &["--modulus", "1"]].concat());
+    runs.lock().expect("reference runs").insert(key, v.clone());
+    v
 }
 
 fn num(v: &Value, path: &[&str]) -> f64 {
@@ -121,7 +136,7 @@ fn shipped_map() -> PathBuf {
 
 /// Very soft capsules: Gs such that every throat with flow has Ca_s >= 1e6 x the map's largest.
 fn check_soft_limit(map: &Path, args: &[&str]) {
-    let reference = example(map, &[args, &["--modulus", "1"]].concat());
+    let reference = reference(map, args);
     let ca_max = reference["map"]["ca_s"][1].as_f64().expect("the map's Ca_s range");
     let mu_v_min = num(&reference, &["network", "mu_v_min"]);
     assert!(mu_v_min > 0.0, "no throat carries flow: {reference}");
@@ -141,7 +156,7 @@ fn check_soft_limit(map: &Path, args: &[&str]) {
 /// Gs from soft to stiff over the mapped range (median throat Ca_s from near the map's largest
 /// to near its smallest): K/K0 < 1 and strictly falling.
 fn check_monotone(map: &Path, args: &[&str], plot: Option<&Path>) {
-    let reference = example(map, &[args, &["--modulus", "1"]].concat());
+    let reference = reference(map, args);
     let (lo, hi) = (
         reference["map"]["ca_s"][0].as_f64().expect("map ca_s range"),
         reference["map"]["ca_s"][1].as_f64().expect("map ca_s range"),
@@ -186,7 +201,7 @@ fn check_zero_occupancy(map: &Path, args: &[&str]) {
 fn synthetic_map_soft_capsules_leave_the_permeability() {
     let map = synthetic_map();
     check_soft_limit(&map, &[]);
-    check_soft_limit(&map, &["--law", "skalak", "--preinflation", "0.04", "--above-map", "seal"]);
+    check_soft_limit(&map, &["--law", "skalak", "--preinflation", "0.04", "--below-map", "free"]);
 }
 
 #[test]

@@ -3,8 +3,9 @@
 //! One header line, then one row per simulated point:
 //! `scene,law,radius_ratio,preinflation,beta,ca_s,status,f,f_error,dp_mean_passage_ratio,h_min_over_hs,diagnosis`.
 //! The first eight columns are required, the last four may be absent (then empty everywhere);
-//! other columns are ignored. Fields are split at commas (no quoting: the diagnosis holds no
-//! comma) and trimmed; empty lines are skipped.
+//! other columns are ignored. Fields are split at commas and trimmed; a field in double quotes
+//! may hold commas and doubled quotes (`"a, ""b"""` is `a, "b"`, as Python's `csv` writes it).
+//! Empty lines are skipped.
 
 use crate::error::{Error, Result};
 use std::collections::HashMap;
@@ -133,7 +134,8 @@ pub fn parse(text: &str, source: &str) -> Result<Map> {
 
 /// One data row, line `n`.
 fn parse_row(h: &Header, line: &str, n: usize, source: &str) -> Result<Row> {
-    let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+    let fields = split_fields(line).map_err(|why| Error::Input(format!("{source}: line {n}: {why}")))?;
+    let fields: Vec<&str> = fields.iter().map(String::as_str).collect();
     if fields.len() != h.width {
         return Err(Error::Input(format!(
             "{source}: line {n}: {} fields, the header has {} columns",
@@ -168,6 +170,39 @@ fn parse_row(h: &Header, line: &str, n: usize, source: &str) -> Result<Row> {
         h_min_over_hs: at("h_min_over_hs").optional()?,
         diagnosis: at("diagnosis").text.to_string(),
     })
+}
+
+/// The fields of one line: split at commas outside double quotes, each trimmed; a quoted
+/// field loses its quotes and `""` inside it is one `"`.
+fn split_fields(line: &str) -> std::result::Result<Vec<String>, String> {
+    let (mut fields, mut cur, mut quoted, mut was_quoted) = (Vec::new(), String::new(), false, false);
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match (c, quoted) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                chars.next();
+                cur.push('"');
+            }
+            ('"', true) => quoted = false,
+            ('"', false) if cur.trim().is_empty() && !was_quoted => {
+                (quoted, was_quoted) = (true, true);
+                cur.clear();
+            }
+            (',', false) => {
+                fields.push(if was_quoted { std::mem::take(&mut cur) } else { cur.trim().to_string() });
+                cur.clear();
+                was_quoted = false;
+            }
+            // blanks between a closing quote and the comma
+            (c, false) if was_quoted && c.is_whitespace() => {}
+            _ => cur.push(c),
+        }
+    }
+    if quoted {
+        return Err("a quoted field is not closed".into());
+    }
+    fields.push(if was_quoted { cur } else { cur.trim().to_string() });
+    Ok(fields)
 }
 
 /// One field of a row, with what a message about it needs.
@@ -248,6 +283,14 @@ mod tests {
     }
 
     #[test]
+    fn map_reads_quoted_fields() {
+        let row = r#"constricted_channel,hooke,1.63,0.05,0.3,0.1,sealed,,,,,"sealed, h = 0 (""film"")""#;
+        let m = parse(&format!("{HEAD}\r\n{row}\r\n"), "m.csv").unwrap();
+        assert_eq!(m.rows[0].diagnosis, r#"sealed, h = 0 ("film")"#);
+        assert_eq!(split_fields(r#" a , "b,c" ,d"#).unwrap(), ["a", "b,c", "d"]);
+    }
+
+    #[test]
     fn map_names_line_and_column_of_bad_input() {
         let e = err(&format!("{HEAD}\nconstricted_channel,hooke,1.63,0.05,0.3,abc,ok,0.7,,,,\n"));
         assert!(e.contains("line 2, column ca_s") && e.contains("\"abc\""), "{e}");
@@ -259,6 +302,8 @@ mod tests {
         assert!(e.contains("line 2, column scene"), "{e}");
         let e = err(&format!("{HEAD}\nconstricted_channel,hooke,1.63,0.05,0.3,0.1,passed,0.7,,,,\n"));
         assert!(e.contains("line 2, column status"), "{e}");
+        let e = err(&format!("{HEAD}\nconstricted_channel,hooke,1.63,0.05,0.3,0.1,sealed,,,,,\"open\n"));
+        assert!(e.contains("line 2: a quoted field is not closed"), "{e}");
         let e = err("scene,law,radius_ratio,preinflation,beta,status,f\n");
         assert!(e.contains("line 1") && e.contains("\"ca_s\""), "{e}");
     }

@@ -1,0 +1,164 @@
+#!/usr/bin/env python3
+"""The thesis's statements about the mobility map checked one by one against the sweeps of
+Tables 5.1 and 5.3 (issue 14; docs/mobility.md, "The thesis's statements").
+
+    scripts/mobility_checks.py [--root DIR] > checks.md
+
+Reads data/sweeps/table_5_1/sweep.csv (channel) and data/sweeps/table_5_3/sweep.csv
+(capillary); only finished points count. Prints Markdown: per statement, the numbers that
+support or contradict it and a verdict (holds / holds mostly / does not hold), so the
+document can be regenerated when the sweeps change.
+"""
+import argparse
+import csv
+import math
+import os
+from collections import defaultdict
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def number(text):
+    try:
+        x = float(text)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def load(root, name):
+    """The finished rows of a sweep, axis names without their section."""
+    path = os.path.join(root, "data", "sweeps", name, "sweep.csv")
+    if not os.path.exists(path):
+        return []
+    with open(path, newline="") as fh:
+        rows = [{k.split(".")[-1]: v for k, v in r.items()} for r in csv.DictReader(fh)]
+    return [r for r in rows if r["status"] == "done" and number(r.get("mobility_f")) is not None]
+
+
+def groups(rows, vary, keys):
+    """{the other keys' values: [(vary value, row)] sorted}."""
+    out = defaultdict(list)
+    for r in rows:
+        out[tuple(r.get(k, "") for k in keys if k != vary)].append((number(r[vary]), r))
+    for g in out.values():
+        g.sort(key=lambda p: p[0])
+    return out
+
+
+def share(pairs):
+    """(holding, total) over a list of booleans."""
+    return sum(pairs), len(pairs)
+
+
+def verdict(k, n):
+    if n == 0:
+        return "not checked (no finished pairs)"
+    return "holds" if k == n else ("holds mostly" if k >= 0.75 * n else "does not hold")
+
+
+def monotone_in(rows, vary, keys, col, rising):
+    """Consecutive pairs along `vary` (others fixed) where `col` rises (or falls)."""
+    checks = []
+    for g in groups(rows, vary, keys).values():
+        for (_, a), (_, b) in zip(g, g[1:]):
+            va, vb = number(a[col]), number(b[col])
+            if va is not None and vb is not None:
+                checks.append(vb > va if rising else vb < va)
+    return share(checks)
+
+
+def line(title, k, n, detail):
+    print(f"- **{title}**: {k} of {n} pairs; {verdict(k, n)}. {detail}")
+
+
+def fit_exponent(rows, col, scale_col):
+    """Least-squares n of col/scale = C Ca_s^n over all finished rows, with the per-family spread."""
+    fams = defaultdict(list)
+    for r in rows:
+        v, s, c = number(r.get(col)), number(r.get(scale_col)), number(r["ca_s"])
+        if v and s and c and v > 0:
+            fams[tuple(r.get(k) for k in ("radius_ratio", "preinflation", "beta", "law"))].append((math.log(c), math.log(v / s)))
+    slopes = []
+    for pts in fams.values():
+        if len(pts) >= 3:
+            mx = sum(p[0] for p in pts) / len(pts)
+            my = sum(p[1] for p in pts) / len(pts)
+            sxx = sum((p[0] - mx) ** 2 for p in pts)
+            slopes.append(sum((p[0] - mx) * (p[1] - my) for p in pts) / sxx)
+    return slopes
+
+
+def channel(rows):
+    keys = ["radius_ratio", "preinflation", "beta", "ca_s"]
+    print("\n### Channel (Table 5.1, Hooke)\n")
+    k, n = monotone_in(rows, "ca_s", keys, "mobility_f", True)
+    line("f falls as Ca_s falls", k, n, "Pairs: neighbouring Ca_s at fixed ā, α, β.")
+    k, n = monotone_in(rows, "radius_ratio", keys, "mobility_f", False)
+    line("larger ā gives lower f", k, n, "Pairs: neighbouring ā at fixed α, β, Ca_s.")
+    k, n = monotone_in(rows, "preinflation", keys, "mobility_f", False)
+    dp = [abs(number(b["mobility_f"]) / number(a["mobility_f"]) - 1) for g in groups(rows, "preinflation", keys).values() for (_, a), (_, b) in zip(g, g[1:])]
+    line("f falls slightly as α rises", k, n, f"Median |change of f| per α step {sorted(dp)[len(dp) // 2]:.2%}." if dp else "")
+    k, n = monotone_in(rows, "preinflation", keys, "dp_peak_ratio", True)
+    line("the peak ΔPmax/ΔPc rises with α (fig. 5.17)", k, n, "")
+    similar(rows)
+    slopes = fit_exponent(rows, "h_min", "inlet_half_height")
+    if slopes:
+        print(f"- **h_min/H_s ∝ Ca_s^0.33**: fitted exponents over {len(slopes)} families: median {sorted(slopes)[len(slopes) // 2]:.3f}, range [{min(slopes):.3f}, {max(slopes):.3f}].")
+
+
+def similar(rows):
+    """(ā = 1.86, β = 0.43) against (ā = 2.33, β = 0.30): peaks at equal α and Ca_s."""
+    by = {(r["radius_ratio"], r["beta"], r["preinflation"], r["ca_s"]): number(r["dp_peak_ratio"]) for r in rows}
+    diffs = []
+    for (a, b, al, c), v in by.items():
+        if (number(a), number(b)) == (1.86, 0.43):
+            w = by.get(("2.33", "0.3", al, c))
+            if v and w:
+                diffs.append(abs(w / v - 1))
+    if diffs:
+        print(f"- **(ā = 1.86, β = 0.43) and (ā = 2.33, β = 0.30) give similar peaks**: {len(diffs)} pairs at equal α and Ca_s, median relative difference {sorted(diffs)[len(diffs) // 2]:.1%}, largest {max(diffs):.1%}.")
+
+
+def capillary(rows):
+    keys = ["radius_ratio", "preinflation", "ca_s", "law"]
+    print("\n### Capillary (Table 5.3, β = 0.43)\n")
+    k, n = monotone_in(rows, "ca_s", keys, "mobility_f", True)
+    line("f falls as Ca_s falls", k, n, "")
+    k, n = monotone_in(rows, "radius_ratio", keys, "mobility_f", False)
+    line("larger ā gives lower f", k, n, "")
+    dp = [abs(number(b["mobility_f"]) / number(a["mobility_f"]) - 1) for g in groups(rows, "preinflation", keys).values() for (_, a), (_, b) in zip(g, g[1:])]
+    if dp:
+        print(f"- **f depends weakly on α**: median |change of f| per α step {sorted(dp)[len(dp) // 2]:.2%}, largest {max(dp):.2%} ({len(dp)} pairs).")
+    by = defaultdict(dict)
+    for r in rows:
+        by[(r["radius_ratio"], r["preinflation"], r["ca_s"])][r["law"]] = number(r["mobility_f"])
+    pairs = [v["skalak"] < v["hooke"] for v in by.values() if "skalak" in v and "hooke" in v]
+    line("Skalak blocks more than Hooke at equal Ca_s (f_Skalak < f_Hooke)", *share(pairs), "")
+    slopes = fit_exponent(rows, "h_min", "inlet_half_height")
+    if slopes:
+        print(f"- **h_min/R_s ∝ Ca_s^0.60**: fitted exponents over {len(slopes)} families: median {sorted(slopes)[len(slopes) // 2]:.3f}, range [{min(slopes):.3f}, {max(slopes):.3f}].")
+    k, n = monotone_in([r for r in rows if number(r.get("t_dp_peak2"))], "ca_s", keys, "t_dp_peak2", True)
+    line("the second peak comes later as Ca_s grows", k, n, "Only points with a second peak (sweep.csv `t_dp_peak2`).")
+    hooke = [r for r in rows if r["law"] == "hooke"]
+    nonmono = 0
+    fams = groups(hooke, "ca_s", keys)
+    for g in fams.values():
+        u = [number(r["u_cg_max_over_v"]) for _, r in g if number(r.get("u_cg_max_over_v"))]
+        d = [b > a for a, b in zip(u, u[1:])]
+        nonmono += bool(d) and any(d) and not all(d)
+    print(f"- **Hooke's largest capsule speed is not monotonic in Ca_s**: non-monotonic in {nonmono} of {len(fams)} Hooke families (u_cg_max/V̄ against Ca_s).")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--root", default=ROOT)
+    a = ap.parse_args()
+    ch, ca = load(a.root, "table_5_1"), load(a.root, "table_5_3")
+    print(f"Finished points: channel {len(ch)}, capillary {len(ca)} (scripts/mobility_checks.py).")
+    channel(ch)
+    capillary(ca)
+
+
+if __name__ == "__main__":
+    main()
