@@ -76,6 +76,9 @@ pub struct TimeControl {
     pub max_steps: Option<usize>,
     /// The wall-time budget of the loop (`time.max_wall`, s); None = unlimited.
     pub max_wall: Option<f64>,
+    /// The semi-implicit update's bound on adaptive Δt, in explicit-coupling estimates
+    /// (`numerics.semi_implicit_reach`); None = unbounded.
+    pub semi_implicit_reach: Option<f64>,
 }
 
 impl TimeControl {
@@ -286,7 +289,8 @@ pub fn run_transient(
         let limit = stiffness_limit(capsule.as_deref(), ctl);
         let explicit_limit = match capsule.as_deref() {
             Some(c) if !c.semi_implicit => limit,
-            _ => f64::MAX,
+            Some(_) => ctl.semi_implicit_reach.map_or(f64::MAX, |k| k * limit),
+            None => f64::MAX,
         };
         let (dt, t) = next_step(ctl, &clock, explicit_limit);
         warner.check(comm, step, clock.t, dt, explicit_limit);

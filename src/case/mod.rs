@@ -157,6 +157,9 @@ pub struct Numerics {
     pub seal_ratio: f64,
     pub seal_film: f64,
     pub error_dt_floor: f64,
+    /// `numerics.semi_implicit_reach`: the semi-implicit update's Δt bound in explicit-coupling
+    /// estimates (adaptive runs); None = unbounded.
+    pub semi_implicit_reach: Option<f64>,
 }
 
 impl Default for Numerics {
@@ -175,6 +178,7 @@ impl Default for Numerics {
             seal_ratio: 3.0,
             seal_film: 0.5,
             error_dt_floor: 1.0 / 16.0,
+            semi_implicit_reach: None,
         }
     }
 }
@@ -627,6 +631,10 @@ fn validate_numerics(n: &schema::NumericsSection) -> Result<Numerics> {
         seal_ratio: real("seal_ratio", n.seal_ratio, d.seal_ratio, 1.0, 1e6)?,
         seal_film: real("seal_film", n.seal_film, d.seal_film, 0.0, 10.0)?,
         error_dt_floor: real("error_dt_floor", n.error_dt_floor, d.error_dt_floor, 0.0, 1.0)?,
+        semi_implicit_reach: match n.semi_implicit_reach {
+            None => None,
+            Some(k) => Some(real("semi_implicit_reach", Some(k), 0.0, 1.0 - 1e-12, 1e6)?),
+        },
     })
 }
 

@@ -252,4 +252,8 @@ pub struct NumericsSection {
     /// of time.dt (default 1/16; the displacement limit and failed steps may go below).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error_dt_floor: Option<f64>,
+    /// Semi-implicit membrane update with adaptive Δt: Δt at most this multiple of the
+    /// explicit-coupling estimate (default: none, no bound).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub semi_implicit_reach: Option<f64>,
 }

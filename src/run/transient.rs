@@ -31,6 +31,7 @@ fn time_control(case: &Case) -> TimeControl {
         error: case.error_control,
         max_steps: case.max_steps,
         max_wall: case.max_wall,
+        semi_implicit_reach: case.numerics.semi_implicit_reach,
     }
 }
 
