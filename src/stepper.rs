@@ -79,6 +79,8 @@ pub struct TimeControl {
     /// The semi-implicit update's bound on adaptive Δt, in explicit-coupling estimates
     /// (`numerics.semi_implicit_reach`); None = unbounded.
     pub semi_implicit_reach: Option<f64>,
+    /// `time.end_after_passage`: the x the capsule's rear passes to end the run (3L/4).
+    pub passage_end_x: Option<f64>,
 }
 
 impl TimeControl {
@@ -125,7 +127,8 @@ impl Clock {
     }
 }
 
-/// Where the run ends: t_end, or (fixed steps) the step count, or a capsule at the outlet.
+/// Where the run ends: t_end, or (fixed steps) the step count, or a capsule at the outlet, or
+/// (`time.end_after_passage`) a capsule whose rear has passed the constricted half.
 fn finished(comm: &SimpleCommunicator, ctl: &TimeControl, clock: &Clock, capsule: Option<&CapsuleStage>, outlet_x: f64) -> bool {
     let done = if ctl.adaptive { clock.t >= ctl.t_end * (1.0 - 1e-12) } else { clock.step >= ctl.steps };
     if done {
@@ -136,6 +139,12 @@ fn finished(comm: &SimpleCommunicator, ctl: &TimeControl, clock: &Clock, capsule
         Some(c) if c.membrane.topology == Topology::OpenHalf && c.metrics().front_x >= outlet_x => {
             if comm.rank() == 0 {
                 eprintln!("the capsule front reached the outlet region (x ≥ {outlet_x:.4e} m) at t = {:.6e} s: the run ends here", clock.t);
+            }
+            true
+        }
+        Some(c) if c.membrane.topology == Topology::OpenHalf && ctl.passage_end_x.is_some_and(|x| c.metrics().rear_x >= x) => {
+            if comm.rank() == 0 {
+                eprintln!("the capsule rear passed the constricted half (x ≥ {:.4e} m) at t = {:.6e} s: the run ends here (time.end_after_passage)", ctl.passage_end_x.unwrap_or(0.0), clock.t);
             }
             true
         }

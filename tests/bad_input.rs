@@ -294,3 +294,21 @@ fn a_spent_step_budget_ends_with_exit_3_and_the_finished_steps_written() {
     assert!((num(&s, "t_final") - 0.012).abs() < 1e-12, "t_final {}", s["t_final"]);
     assert!(s["failed_state_t"].is_null());
 }
+
+/// `time.end_after_passage` ends the run at the first step whose capsule rear is past 3L/4
+/// (the series' `x_rear` crosses it at its last row, not before), and is refused in the shear box.
+#[test]
+fn end_after_passage_stops_once_the_rear_has_passed_three_quarters() {
+    let out = out_dir("end_after_passage");
+    let o = out.display().to_string();
+    run_ok(1, &["run", &case("constricted_channel_coarse.toml"), "--set", "time.end_after_passage=true", "--set", "output.fields_every=100000", "--out", &o]);
+    let s = summary(&out);
+    assert_eq!(s["ended"], "capsule passed the constriction");
+    let (cols, rows) = series(&out);
+    let rear = cols.iter().position(|c| c == "x_rear").unwrap();
+    let quarter = 0.75 * 4.5e-3;
+    let n = rows.len();
+    assert!(rows[n - 1][rear] >= quarter && rows[n - 2][rear] < quarter, "x_rear {} then {}", rows[n - 2][rear], rows[n - 1][rear]);
+    assert!(num(&s, "t_final") < 2.0 && s["mobility_f"].as_f64().unwrap() > 0.7);
+    expect_exit(1, &["check", &case("shear_flow_coarse.toml"), "--set", "time.end_after_passage=true"], 2, "time.end_after_passage");
+}

@@ -200,3 +200,38 @@ fn a_bad_map_exits_2_naming_line_and_column() {
     let (code, _, err) = mobility(&missing, &query("capillary", [1.5, 0.05, 0.43, 0.1]));
     assert!(code == 2 && err.contains("--map"), "{err}");
 }
+
+/// The shipped map (`data/mobility_map.csv`, built by scripts/mobility_map.py from the sweeps
+/// of Tables 5.1 and 5.3): `capflow mobility` without `--map` returns every ok node's f to
+/// 1e-12, and at least 150 of its rows are ok.
+#[test]
+fn the_shipped_map_returns_its_own_nodes() {
+    let path = root().join("data").join("mobility_map.csv");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (run scripts/mobility_map.py)", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let (mut ok, mut checked) = (0, 0);
+    for (k, line) in lines.enumerate() {
+        let c: Vec<&str> = line.split(',').collect();
+        if c[col("status")] != "ok" {
+            continue;
+        }
+        ok += 1;
+        // every third node keeps the test short; the nodes of both scenes and laws are met
+        if k % 3 != 0 {
+            continue;
+        }
+        let scene = c[col("scene")];
+        let args = ["mobility", "--scene", scene, "--law", c[col("law")], "--radius-ratio", c[col("radius_ratio")], "--preinflation", c[col("preinflation")], "--beta", c[col("beta")], "--ca-s", c[col("ca_s")], "--json"];
+        let r = capflow(1, &args);
+        assert_eq!(r.status.code(), Some(0), "{args:?}: {}", String::from_utf8_lossy(&r.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+        let expected: f64 = c[col("f")].parse().unwrap();
+        let got = v["f"].as_f64().unwrap();
+        assert!((got - expected).abs() <= 1e-12 * expected.abs(), "{args:?}: f {got} against the node's {expected}");
+        checked += 1;
+    }
+    assert!(ok >= 150, "only {ok} ok rows in the shipped map");
+    assert!(checked > 0);
+}

@@ -112,6 +112,8 @@ pub struct Case {
     pub max_steps: Option<usize>,
     /// `time.max_wall`: the wall-time budget of the time loop (s); None = unlimited.
     pub max_wall: Option<f64>,
+    /// `time.end_after_passage`: end when the capsule's rear has passed 3L/4.
+    pub end_after_passage: bool,
     pub reuse_jacobian: bool,
     pub refresh_after: usize,
     /// Newton tolerance of steady solves (× the impulsive-start residual).
@@ -158,7 +160,8 @@ pub struct Numerics {
     pub seal_film: f64,
     pub error_dt_floor: f64,
     /// `numerics.semi_implicit_reach`: the semi-implicit update's Δt bound in explicit-coupling
-    /// estimates (adaptive runs); None = unbounded.
+    /// estimates (adaptive runs); None = unbounded (left out of summary.json).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub semi_implicit_reach: Option<f64>,
 }
 
@@ -375,6 +378,7 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         membrane_iterations: 1,
         max_steps: None,
         max_wall: None,
+        end_after_passage: false,
         reuse_jacobian: solver.reuse_jacobian,
         refresh_after: solver.refresh_after,
         tolerance: solver.tolerance,
@@ -567,6 +571,10 @@ fn validate_time_policy(case: &mut Case, time: Option<&schema::TimeSection>) -> 
         Some(w) if w > 0.0 && w.is_finite() => Some(w),
         Some(w) => return input(format!("time.max_wall = {w}: the wall-time budget in seconds; allowed > 0, finite")),
     };
+    case.end_after_passage = time.and_then(|t| t.end_after_passage).unwrap_or(false);
+    if case.end_after_passage && case.scene == Scene::ShearBox {
+        return input("time.end_after_passage = true: the shear box has no constriction to pass; allowed only in channel and capillary scenes");
+    }
     if case.capsule.is_some() && case.time.is_none() {
         return input("[time] is missing: a capsule run is transient; give time.dt and time.t_end");
     }

@@ -160,6 +160,10 @@ pub struct TimeSection {
     /// (default: none). Not deterministic: the point it stops at depends on the machine.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_wall: Option<f64>,
+    /// Channel and capillary: end the run once the capsule's rear has passed 3L/4, the end of
+    /// the constricted half, where f and the passage mean are known (default false).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end_after_passage: Option<bool>,
 }
 
 /// Solver policy (all optional).

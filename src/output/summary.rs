@@ -182,7 +182,7 @@ pub struct Summary {
     pub steps: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub t_final: Option<f64>,
-    /// "t_end" or "capsule reached the outlet".
+    /// "t_end", "capsule reached the outlet" or "capsule passed the constriction".
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ended: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -32,6 +32,7 @@ fn time_control(case: &Case) -> TimeControl {
         max_steps: case.max_steps,
         max_wall: case.max_wall,
         semi_implicit_reach: case.numerics.semi_implicit_reach,
+        passage_end_x: (case.end_after_passage && case.scene != Scene::ShearBox).then_some(0.75 * case.length),
     }
 }
 
@@ -167,8 +168,13 @@ fn finish(petsc: &Petsc, case: &Case, s: &mut Setup, summary: &mut Summary, init
     summary.steps = Some(tr.steps);
     summary.t_final = Some(tr.t_last);
     if ending.failure.is_none() && init.capsule.is_some() {
-        let at_outlet = tr.t_last < ctl.t_end - 0.5 * ctl.dt;
-        summary.ended = Some(if at_outlet { "capsule reached the outlet" } else { "t_end" }.into());
+        let early = tr.t_last < ctl.t_end - 0.5 * ctl.dt;
+        let passed = init.capsule.as_ref().zip(ctl.passage_end_x).is_some_and(|(c, x)| c.metrics().rear_x >= x);
+        summary.ended = Some(match (early, passed) {
+            (false, _) => "t_end",
+            (true, true) => "capsule passed the constriction",
+            (true, false) => "capsule reached the outlet",
+        }.into());
     }
     if let Some(c) = init.capsule.as_ref() {
         summary.pressure_jump = Some(post_capsule::pressure_jump(petsc, s, c, case)?);
