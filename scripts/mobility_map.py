@@ -9,7 +9,7 @@ estimates empty):
     data/sweeps/table_5_1, data/sweeps/table_5_3    the map's points
     data/sweeps/errors_5_1, data/sweeps/errors_5_3  the same points one level finer
 
-Columns: scene, law, radius_ratio, preinflation, beta, ca_s, status (ok | sealed | failed),
+Columns: scene, law, radius_ratio, preinflation, beta, ca_s, status (ok | sealed | failed | pending),
 f, f_error, dp_mean_passage_ratio, h_min_over_hs, diagnosis.
 
 The error estimate. A point of a table at mesh size h and its finer rerun at h/r (r = 1.5 for
@@ -19,6 +19,12 @@ observed in both resolution studies (docs/performance.md), the table point's err
 (Richardson: f_h = f* + C h). Each pair's relative error e/f_h is carried to every point of
 the same scene and law: a point takes the largest relative error among the pairs of its scene
 and law nearest to it in ln Ca_s, times its own f. The points with a pair of their own use it.
+
+A failed point whose peak had clearly passed is kept, status ok, with f = ΔPc/ΔPmax over its
+steps before the blow-up (20 steps before the first jump of ΔP/ΔPc by more than 0.1 in a
+step or below 1/2, or before the failure) when ΔP/ΔPc at that cut is at least 10% below the peak, and no passage mean; its diagnosis says so. Every other
+failure stays in the map as `failed` or `sealed` with its reason, without f; points not run yet
+are `pending`.
 """
 import argparse
 import csv
@@ -30,6 +36,10 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HEADER = ["scene", "law", "radius_ratio", "preinflation", "beta", "ca_s", "status", "f", "f_error",
           "dp_mean_passage_ratio", "h_min_over_hs", "diagnosis"]
 AXES = ["radius_ratio", "preinflation", "beta", "ca_s", "law"]
+# a failed run's f counts when ΔP/ΔPc, MARGIN steps before the failure, is FALL below its peak
+MARGIN = 20
+FALL = 0.1
+JUMP = 0.1
 # (scene, table sweep, error sweep, refinement ratio of the error sweep, the fixed values)
 TABLES = [
     ("constricted_channel", "table_5_1", "errors_5_1", 1.5, {"law": "hooke"}),
@@ -63,13 +73,45 @@ def number(text):
     return x if math.isfinite(x) else None
 
 
+def clean(text):
+    return (text or "").replace(",", ";").replace("\n", " ").replace('"', "'")
+
+
 def status(row):
     """ok, sealed or failed, and the diagnosis (empty for ok)."""
     f = number(row.get("mobility_f"))
     if row.get("status") == "done" and f is not None:
         return "ok", ""
-    reason = (row.get("reason") or row.get("status") or "not run").replace(",", ";").replace("\n", " ")
+    if row.get("status") in ("pending", "incomplete"):
+        return "pending", row["status"]
+    reason = clean(row.get("reason") or row.get("status") or "not run")
     return ("sealed" if reason.startswith("sealed throat") else "failed"), reason
+
+
+def peak_passed(row, sweep_dir):
+    """A failed run whose ΔP/ΔPc peak had clearly passed before the failure: (f, note) from
+    its series without the last MARGIN rows (the blow-up of a failing run grows over its last
+    steps) when ΔP/ΔPc at the cut is at least FALL below the largest value before it; else
+    None."""
+    path = os.path.join(sweep_dir, row.get("dir", ""), "series.csv")
+    if not row.get("dir") or not os.path.exists(path):
+        return None
+    with open(path, newline="") as fh:
+        ratios = [(number(r.get("t")), number(r.get("dp_over_dpc"))) for r in csv.DictReader(fh)]
+    ratios = [p for p in ratios if p[0] is not None and p[1] is not None]
+    # the blow-up's onset: the first jump of ΔP/ΔPc by more than JUMP in one step, or a value
+    # below 1/2 (a smooth run moves it by a few 1e-3 a step and stays near or above 1)
+    onset = next((k for k in range(1, len(ratios)) if abs(ratios[k][1] - ratios[k - 1][1]) > JUMP or ratios[k][1] < 0.5), len(ratios))
+    window = ratios[:max(0, min(onset, len(ratios)) - MARGIN)]
+    if not window:
+        return None
+    t_peak, peak = max(window, key=lambda p: p[1])
+    t_cut, last = window[-1]
+    if last > (1.0 - FALL) * peak:
+        return None
+    note = (f"the peak ΔP/ΔPc = {peak:.4g} at t = {t_peak:.4g} s had passed (ΔP/ΔPc {last:.4g} at t = {t_cut:.4g} s); "
+            f"the run failed later: {clean(row.get('reason'))}")
+    return 1.0 / peak, note
 
 
 def pair_errors(table, finer, ratio):
@@ -106,13 +148,19 @@ def map_rows(root):
             row = table[k]
             st, diagnosis = status(row)
             f = number(row.get("mobility_f")) if st == "ok" else None
+            mean = row.get("dp_mean_passage_ratio", "") if st == "ok" else ""
+            partial = peak_passed(row, os.path.join(root, "data", "sweeps", table_name)) if st in ("failed", "sealed") else None
+            if partial:
+                st, (f, diagnosis) = "ok", partial
             rel = relative_error(k, errors) if f is not None else None
             out.append({
                 "scene": scene, "law": k[4], "radius_ratio": k[0], "preinflation": k[1], "beta": k[2],
                 "ca_s": k[3], "status": st, "f": "" if f is None else repr(f),
                 "f_error": "" if rel is None else f"{rel * f:.3e}",
-                "dp_mean_passage_ratio": row.get("dp_mean_passage_ratio", "") if st == "ok" else "",
-                "h_min_over_hs": row.get("h_min_over_hs", ""), "diagnosis": diagnosis,
+                "dp_mean_passage_ratio": mean,
+                # a failed run's smallest film includes its failing steps: left out
+                "h_min_over_hs": row.get("h_min_over_hs", "") if row.get("status") == "done" else "",
+                "diagnosis": diagnosis,
             })
     return out
 
