@@ -13,10 +13,11 @@ Columns: scene, law, radius_ratio, preinflation, beta, ca_s, status (ok | sealed
 f, f_error, dp_mean_passage_ratio, h_min_over_hs, diagnosis.
 
 The error estimate. A point of a table at mesh size h and its finer rerun at h/r (r = 1.5 for
-the channel, 2 for the capillary; tolerance halved) give, with the first-order convergence
-observed in both resolution studies (docs/performance.md), the table point's error
-    e = |f_h − f_{h/r}| · r / (r − 1)
-(Richardson: f_h = f* + C h). Each pair's relative error e/f_h is carried to every point of
+the channel, 2 for the capillary; tolerance halved) give, with the order p of f observed in
+the scene's resolution study (docs/performance.md: channel 0.98, capillary 1.55), the table
+point's error
+    e = |f_h − f_{h/r}| · r^p / (r^p − 1)
+(Richardson: f_h = f* + C h^p). Each pair's relative error e/f_h is carried to every point of
 the same scene and law: a point takes the largest relative error among the pairs of its scene
 and law nearest to it in ln Ca_s, times its own f. The points with a pair of their own use it.
 
@@ -40,10 +41,11 @@ AXES = ["radius_ratio", "preinflation", "beta", "ca_s", "law"]
 MARGIN = 20
 FALL = 0.1
 JUMP = 0.1
-# (scene, table sweep, error sweep, refinement ratio of the error sweep, the fixed values)
+# (scene, table sweep, error sweep, refinement ratio r of the error sweep, order p of f in the
+# scene's resolution study (docs/performance.md), the fixed values)
 TABLES = [
-    ("constricted_channel", "table_5_1", "errors_5_1", 1.5, {"law": "hooke"}),
-    ("constricted_capillary", "table_5_3", "errors_5_3", 2.0, {"beta": "0.43"}),
+    ("constricted_channel", "table_5_1", "errors_5_1", 1.5, 0.98, {"law": "hooke"}),
+    ("constricted_capillary", "table_5_3", "errors_5_3", 2.0, 1.55, {"beta": "0.43"}),
 ]
 
 
@@ -114,15 +116,15 @@ def peak_passed(row, sweep_dir):
     return 1.0 / peak, note
 
 
-def pair_errors(table, finer, ratio):
-    """{key: relative error of the table point} from the pairs that both finished."""
+def pair_errors(table, finer, gain):
+    """{key: relative error of the table point} from the pairs that both finished; gain = r^p."""
     out = {}
     for k, fine in finer.items():
         coarse = table.get(k)
         fc = number(coarse.get("mobility_f")) if coarse else None
         ff = number(fine.get("mobility_f"))
         if fc and ff and status(coarse)[0] == "ok" and status(fine)[0] == "ok":
-            out[k] = abs(fc - ff) * ratio / (ratio - 1.0) / fc
+            out[k] = abs(fc - ff) * gain / (gain - 1.0) / fc
     return out
 
 
@@ -140,10 +142,10 @@ def relative_error(k, errors):
 
 def map_rows(root):
     out = []
-    for scene, table_name, error_name, ratio, fixed in TABLES:
+    for scene, table_name, error_name, ratio, order, fixed in TABLES:
         table = read_sweep(os.path.join(root, "data", "sweeps", table_name, "sweep.csv"), fixed)
         finer = read_sweep(os.path.join(root, "data", "sweeps", error_name, "sweep.csv"), fixed)
-        errors = pair_errors(table, finer, ratio)
+        errors = pair_errors(table, finer, ratio ** order)
         for k in sorted(table, key=lambda k: (k[4], k[0], k[1], k[2], k[3])):
             row = table[k]
             st, diagnosis = status(row)
