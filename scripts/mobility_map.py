@@ -31,6 +31,7 @@ import argparse
 import csv
 import math
 import os
+import re
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -79,15 +80,38 @@ def clean(text):
     return (text or "").replace(",", ";").replace("\n", " ").replace('"', "'")
 
 
-def status(row):
-    """ok, sealed or failed, and the diagnosis (empty for ok)."""
+def series_ratios(row, sweep_dir):
+    """(t, ΔP/ΔPc) of a point's series.csv, [] without one."""
+    path = os.path.join(sweep_dir, row.get("dir", ""), "series.csv")
+    if not row.get("dir") or not os.path.exists(path):
+        return []
+    with open(path, newline="") as fh:
+        pairs = [(number(r.get("t")), number(r.get("dp_over_dpc"))) for r in csv.DictReader(fh)]
+    return [p for p in pairs if p[0] is not None and p[1] is not None]
+
+
+def confirmed_seal(row, sweep_dir):
+    """capflow's sealed-throat diagnosis, checked as capflow ≥ session 6 makes it: ΔP/ΔPc rose
+    smoothly (at most 5% a step) over the last 20 steps and the film was not negative."""
+    tail = [r for _, r in series_ratios(row, sweep_dir)][-20:]
+    smooth = all(abs(b - a) <= 0.05 * max(abs(a), 1.0) for a, b in zip(tail, tail[1:]))
+    film = re.search(r"film (-?[0-9.]+) radial elements", row.get("reason", ""))
+    return smooth and film is not None and float(film.group(1)) >= 0.0
+
+
+def status(row, sweep_dir):
+    """ok, sealed, failed or pending, and the diagnosis (empty for ok)."""
     f = number(row.get("mobility_f"))
     if row.get("status") == "done" and f is not None:
         return "ok", ""
     if row.get("status") in ("pending", "incomplete"):
         return "pending", row["status"]
     reason = clean(row.get("reason") or row.get("status") or "not run")
-    return ("sealed" if reason.startswith("sealed throat") else "failed"), reason
+    if not reason.startswith("sealed throat"):
+        return "failed", reason
+    if confirmed_seal(row, sweep_dir):
+        return "sealed", reason
+    return "failed", "a blow-up; not a seal (ΔP/ΔPc jumped or the membrane went through the wall): " + reason
 
 
 def peak_passed(row, sweep_dir):
@@ -95,12 +119,7 @@ def peak_passed(row, sweep_dir):
     its series without the last MARGIN rows (the blow-up of a failing run grows over its last
     steps) when ΔP/ΔPc at the cut is at least FALL below the largest value before it; else
     None."""
-    path = os.path.join(sweep_dir, row.get("dir", ""), "series.csv")
-    if not row.get("dir") or not os.path.exists(path):
-        return None
-    with open(path, newline="") as fh:
-        ratios = [(number(r.get("t")), number(r.get("dp_over_dpc"))) for r in csv.DictReader(fh)]
-    ratios = [p for p in ratios if p[0] is not None and p[1] is not None]
+    ratios = series_ratios(row, sweep_dir)
     # the blow-up's onset: the first jump of ΔP/ΔPc by more than JUMP in one step, or a value
     # below 1/2 (a smooth run moves it by a few 1e-3 a step and stays near or above 1)
     onset = next((k for k in range(1, len(ratios)) if abs(ratios[k][1] - ratios[k - 1][1]) > JUMP or ratios[k][1] < 0.5), len(ratios))
@@ -116,14 +135,14 @@ def peak_passed(row, sweep_dir):
     return 1.0 / peak, note
 
 
-def pair_errors(table, finer, gain):
+def pair_errors(table, finer, gain, dirs):
     """{key: relative error of the table point} from the pairs that both finished; gain = r^p."""
     out = {}
     for k, fine in finer.items():
         coarse = table.get(k)
         fc = number(coarse.get("mobility_f")) if coarse else None
         ff = number(fine.get("mobility_f"))
-        if fc and ff and status(coarse)[0] == "ok" and status(fine)[0] == "ok":
+        if fc and ff and status(coarse, dirs[0])[0] == "ok" and status(fine, dirs[1])[0] == "ok":
             out[k] = abs(fc - ff) * gain / (gain - 1.0) / fc
     return out
 
@@ -145,13 +164,14 @@ def map_rows(root):
     for scene, table_name, error_name, ratio, order, fixed in TABLES:
         table = read_sweep(os.path.join(root, "data", "sweeps", table_name, "sweep.csv"), fixed)
         finer = read_sweep(os.path.join(root, "data", "sweeps", error_name, "sweep.csv"), fixed)
-        errors = pair_errors(table, finer, ratio ** order)
+        dirs = [os.path.join(root, "data", "sweeps", n) for n in (table_name, error_name)]
+        errors = pair_errors(table, finer, ratio ** order, dirs)
         for k in sorted(table, key=lambda k: (k[4], k[0], k[1], k[2], k[3])):
             row = table[k]
-            st, diagnosis = status(row)
+            st, diagnosis = status(row, dirs[0])
             f = number(row.get("mobility_f")) if st == "ok" else None
             mean = row.get("dp_mean_passage_ratio", "") if st == "ok" else ""
-            partial = peak_passed(row, os.path.join(root, "data", "sweeps", table_name)) if st in ("failed", "sealed") else None
+            partial = peak_passed(row, dirs[0]) if st in ("failed", "sealed") else None
             if partial:
                 st, (f, diagnosis) = "ok", partial
             rel = relative_error(k, errors) if f is not None else None

@@ -51,6 +51,9 @@ pub struct Tracker {
     max_ratio: f64,
     #[serde(default)]
     last_film: f64,
+    /// ΔP/ΔPc of the last [`SEAL_WINDOW`] steps: a seal rises smoothly, a blow-up jumps.
+    #[serde(default)]
+    recent: Vec<f64>,
     /// (L_x, L_r, x_cg, t) of every step, for the steady-shape metrics.
     #[serde(skip)]
     history: Vec<[f64; 4]>,
@@ -86,6 +89,7 @@ impl Tracker {
             last_ratio: 0.0,
             max_ratio: 0.0,
             last_film: f64::MAX,
+            recent: Vec::new(),
             history: Vec::new(),
         }
     }
@@ -145,13 +149,18 @@ impl Tracker {
         }
         self.last_ratio = row.dp_over_dpc;
         self.max_ratio = self.max_ratio.max(row.dp_over_dpc);
+        if self.recent.len() == SEAL_WINDOW {
+            self.recent.remove(0);
+        }
+        self.recent.push(row.dp_over_dpc);
         row
     }
 
     /// The diagnosis of a failed run: [`sealed_throat`] at its last good step.
     pub fn sealed(&self, case: &Case) -> Option<String> {
         let element = case.throat_half_height() / case.ney as f64;
-        sealed_throat([self.last_ratio, self.max_ratio], self.last_film / element, self.t_last, &case.numerics)
+        let smooth = smooth_rise(&self.recent);
+        sealed_throat([self.last_ratio, self.max_ratio], self.last_film / element, smooth, self.t_last, &case.numerics)
     }
 
     /// The capsule's columns of a row and its running extremes.
@@ -251,13 +260,24 @@ impl Tracker {
     }
 }
 
+/// Steps of ΔP/ΔPc a sealed-throat diagnosis looks back over.
+pub const SEAL_WINDOW: usize = 20;
+
+/// Whether ΔP/ΔPc over the last steps moved by at most 5% (of itself, at least of 1) a step:
+/// a closing film raises the pressure smoothly; a failing step's blow-up jumps.
+pub fn smooth_rise(recent: &[f64]) -> bool {
+    recent.windows(2).all(|w| (w[1] - w[0]).abs() <= 0.05 * w[0].abs().max(1.0))
+}
+
 /// A run that failed with the capsule sealing the throat: ΔP/ΔPc at the last good step,
-/// `ratio[0]`, the largest of the run `ratio[1]` (still rising) and at least
-/// `numerics.seal_ratio`, and the film thinner than `numerics.seal_film` radial elements at the
-/// throat (`film`, in those elements). The evidence, or None where the failure is not that.
-pub fn sealed_throat(ratio: [f64; 2], film: f64, t: f64, n: &crate::case::Numerics) -> Option<String> {
+/// `ratio[0]`, the largest of the run `ratio[1]` (still rising, `smooth`ly: no jump over the
+/// last [`SEAL_WINDOW`] steps) and at least `numerics.seal_ratio`, and the film thinner than
+/// `numerics.seal_film` radial elements at the throat but not negative (`film`, in those
+/// elements; a membrane through the wall is a failure, not a seal). The evidence, or None
+/// where the failure is not that.
+pub fn sealed_throat(ratio: [f64; 2], film: f64, smooth: bool, t: f64, n: &crate::case::Numerics) -> Option<String> {
     let rising = ratio[0] >= (1.0 - 1e-3) * ratio[1];
-    (rising && ratio[0] >= n.seal_ratio && film < n.seal_film).then(|| {
+    (rising && smooth && ratio[0] >= n.seal_ratio && (0.0..n.seal_film).contains(&film)).then(|| {
         format!(
             "sealed throat: ΔP/ΔPc = {:.3} at t = {t:.6e} s, the largest of the run and still rising; film {film:.3} radial elements at the throat",
             ratio[0]
@@ -312,12 +332,23 @@ mod tests {
     #[test]
     fn a_sealed_throat_is_a_rising_pressure_over_a_closed_film() {
         let n = Numerics::default();
-        let d = sealed_throat([3.9, 3.9], 0.1, 0.8, &n).expect("sealed");
+        let d = sealed_throat([3.9, 3.9], 0.1, true, 0.8, &n).expect("sealed");
         assert!(d.contains("ΔP/ΔPc = 3.900") && d.contains("0.100 radial elements"), "{d}");
         // falling from its peak: the capsule passed the throat and failed later
-        assert!(sealed_throat([2.2, 3.18], 0.1, 1.3, &n).is_none());
+        assert!(sealed_throat([2.2, 3.18], 0.1, true, 1.3, &n).is_none());
         // a film still open, or a pressure that never rose far
-        assert!(sealed_throat([3.9, 3.9], 0.8, 0.8, &n).is_none());
-        assert!(sealed_throat([1.5, 1.5], 0.0, 0.8, &n).is_none());
+        assert!(sealed_throat([3.9, 3.9], 0.8, true, 0.8, &n).is_none());
+        assert!(sealed_throat([1.5, 1.5], 0.0, true, 0.8, &n).is_none());
+        // a blow-up: the pressure jumped, or the membrane went through the wall
+        assert!(sealed_throat([953.3, 953.3], 0.43, false, 0.7, &n).is_none());
+        assert!(sealed_throat([3.9, 3.9], -5.3, true, 0.57, &n).is_none());
+    }
+
+    #[test]
+    fn a_smooth_rise_has_no_jump_of_more_than_five_percent_a_step() {
+        assert!(smooth_rise(&[3.0, 3.05, 3.1, 3.2]));
+        assert!(!smooth_rise(&[3.0, 3.05, 3.9, 4.0]));
+        assert!(!smooth_rise(&[3.0, 3.05, -85.0]));
+        assert!(smooth_rise(&[]));
     }
 }
