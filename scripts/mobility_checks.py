@@ -2,7 +2,7 @@
 """The thesis's statements about the mobility map checked one by one against the sweeps of
 Tables 5.1 and 5.3 (issue 14; docs/mobility.md, "The thesis's statements").
 
-    scripts/mobility_checks.py [--root DIR] > checks.md
+    scripts/mobility_checks.py [--root DIR] [--plots DIR] > checks.md
 
 Reads data/sweeps/table_5_1/sweep.csv (channel) and data/sweeps/table_5_3/sweep.csv
 (capillary); only finished points count. Prints Markdown: per statement, the numbers that
@@ -13,9 +13,13 @@ import argparse
 import csv
 import math
 import os
+import sys
 from collections import defaultdict
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+VENV = os.path.join(ROOT, ".venv", "bin", "python")
+if os.path.exists(VENV) and os.path.realpath(sys.prefix) != os.path.realpath(os.path.join(ROOT, ".venv")):
+    os.execv(VENV, [VENV, os.path.abspath(__file__)] + sys.argv[1:])
 
 
 def number(text):
@@ -150,14 +154,95 @@ def capillary(rows):
     print(f"- **Hooke's largest capsule speed is not monotonic in Ca_s**: non-monotonic in {nonmono} of {len(fams)} Hooke families (u_cg_max/V̄ against Ca_s).")
 
 
+def map_table(root):
+    """The map's f as one Markdown table per scene and law: a row per (ā, α, β), a column per
+    Ca_s; ± the error estimate where there is one, `F` a failure, `S` a sealed throat, `·` not
+    run yet (data/mobility_map.csv)."""
+    path = os.path.join(root, "data", "mobility_map.csv")
+    if not os.path.exists(path):
+        return
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for scene in ("constricted_channel", "constricted_capillary"):
+        for law in ("hooke", "skalak"):
+            sel = [r for r in rows if r["scene"] == scene and r["law"] == law]
+            if not sel:
+                continue
+            cas = sorted({float(r["ca_s"]) for r in sel})
+            print(f"\n#### {scene}, {law}: f (± error estimate)\n")
+            print("| ā | α | β | " + " | ".join(f"Ca_s = {c:g}" for c in cas) + " |")
+            print("|---|---|---|" + "---|" * len(cas))
+            fams = defaultdict(dict)
+            for r in sel:
+                fams[(float(r["radius_ratio"]), float(r["preinflation"]), float(r["beta"]))][float(r["ca_s"])] = r
+            for fam in sorted(fams):
+                cells = []
+                for c in cas:
+                    r = fams[fam].get(c)
+                    if r is None or r["status"] == "pending":
+                        cells.append("·")
+                    elif r["status"] == "ok":
+                        e = f" ± {float(r['f_error']):.1g}" if r["f_error"] else ""
+                        mark = "*" if r["diagnosis"] else ""
+                        cells.append(f"{float(r['f']):.4f}{e}{mark}")
+                    else:
+                        cells.append("S" if r["status"] == "sealed" else "F")
+                print(f"| {fam[0]:g} | {fam[1]:g} | {fam[2]:g} | " + " | ".join(cells) + " |")
+    print("\n`*`: f of a run that failed after its peak had passed (the rule in scripts/mobility_map.py).")
+
+
+def map_plots(root, out):
+    """f against Ca_s from the map, one PNG per scene and law, one line per (ā, α, β) family,
+    error bars from f_error; open markers for runs that failed after their peak."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    with open(os.path.join(root, "data", "mobility_map.csv"), newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["status"] == "ok"]
+    os.makedirs(out, exist_ok=True)
+    for scene in ("constricted_channel", "constricted_capillary"):
+        for law in ("hooke", "skalak"):
+            fams = defaultdict(list)
+            for r in rows:
+                if r["scene"] == scene and r["law"] == law:
+                    fams[(r["radius_ratio"], r["preinflation"], r["beta"])].append(r)
+            if not fams:
+                continue
+            fig, ax = plt.subplots(figsize=(7.5, 5.0))
+            for fam in sorted(fams):
+                rs = sorted(fams[fam], key=lambda r: float(r["ca_s"]))
+                x = [float(r["ca_s"]) for r in rs]
+                y = [float(r["f"]) for r in rs]
+                e = [float(r["f_error"]) if r["f_error"] else 0.0 for r in rs]
+                line = ax.errorbar(x, y, yerr=e, marker="o", ms=4, capsize=2, lw=1, label=f"ā {fam[0]}, α {fam[1]}, β {fam[2]}")
+                late = [(a, b) for a, b, r in zip(x, y, rs) if r["diagnosis"]]
+                if late:
+                    ax.plot(*zip(*late), "o", mfc="white", mec=line[0].get_color(), ms=7)
+            ax.set_xscale("log")
+            ax.set_xlabel("Ca_s")
+            ax.set_ylabel("f = ΔPc / ΔPmax")
+            ax.set_title(f"{scene}, {law} (open: failed after the peak)")
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=6, ncol=2)
+            fig.tight_layout()
+            path = os.path.join(out, f"f_map__{scene}__{law}.png")
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+            print(f"wrote {path}", file=sys.stderr)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", default=ROOT)
+    ap.add_argument("--plots", help="also draw f against Ca_s from the map into this directory")
     a = ap.parse_args()
+    if a.plots:
+        map_plots(a.root, a.plots)
     ch, ca = load(a.root, "table_5_1"), load(a.root, "table_5_3")
     print(f"Finished points: channel {len(ch)}, capillary {len(ca)} (scripts/mobility_checks.py).")
     channel(ch)
     capillary(ca)
+    map_table(a.root)
 
 
 if __name__ == "__main__":
