@@ -188,7 +188,7 @@ def map_table(root):
                     else:
                         cells.append("S" if r["status"] == "sealed" else "F")
                 print(f"| {fam[0]:g} | {fam[1]:g} | {fam[2]:g} | " + " | ".join(cells) + " |")
-    print("\n`*`: f of a run that failed after its peak had passed (the rule in scripts/mobility_map.py).")
+    print("\n`*`: f of a run that failed after its peak had passed, or whose late jump of ΔP/ΔPc is left out (the rules in scripts/mobility_map.py; the map's `diagnosis`).")
 
 
 def map_plots(root, out):
@@ -221,7 +221,7 @@ def map_plots(root, out):
             ax.set_xscale("log")
             ax.set_xlabel("Ca_s")
             ax.set_ylabel("f = ΔPc / ΔPmax")
-            ax.set_title(f"{scene}, {law} (open: failed after the peak)")
+            ax.set_title(f"{scene}, {law} (open: a note in the diagnosis)")
             ax.grid(True, which="both", alpha=0.3)
             ax.legend(fontsize=6, ncol=2)
             fig.tight_layout()

@@ -25,7 +25,9 @@ A failed point whose peak had clearly passed is kept, status ok, with f = ΔPc/�
 steps before the blow-up (20 steps before the first jump of ΔP/ΔPc by more than 0.1 in a
 step or below 1/2, or before the failure) when ΔP/ΔPc at that cut is at least 10% below the peak, and no passage mean; its diagnosis says so. Every other
 failure stays in the map as `failed` or `sealed` with its reason, without f; points not run yet
-are `pending`.
+are `pending`. A finished point whose largest ΔP/ΔPc is such a jump after its peak had passed
+(the coarse capillary's re-expanding capsule meeting the diverging wall near t_end) takes f
+from before the jump, with a note.
 """
 import argparse
 import csv
@@ -114,25 +116,43 @@ def status(row, sweep_dir):
     return "failed", "a blow-up; not a seal (ΔP/ΔPc jumped or the membrane went through the wall): " + reason
 
 
-def peak_passed(row, sweep_dir):
-    """A failed run whose ΔP/ΔPc peak had clearly passed before the failure: (f, note) from
-    its series without the last MARGIN rows (the blow-up of a failing run grows over its last
-    steps) when ΔP/ΔPc at the cut is at least FALL below the largest value before it; else
-    None."""
-    ratios = series_ratios(row, sweep_dir)
-    # the blow-up's onset: the first jump of ΔP/ΔPc by more than JUMP in one step, or a value
-    # below 1/2 (a smooth run moves it by a few 1e-3 a step and stays near or above 1)
-    onset = next((k for k in range(1, len(ratios)) if abs(ratios[k][1] - ratios[k - 1][1]) > JUMP or ratios[k][1] < 0.5), len(ratios))
-    window = ratios[:max(0, min(onset, len(ratios)) - MARGIN)]
+def before_jump(ratios):
+    """The peak before a run's first jump of ΔP/ΔPc (by more than JUMP in one step, or to a
+    value below 1/2; a smooth run moves it by a few 1e-3 a step and stays near or above 1):
+    (peak, t_peak, t_cut, ratio at the cut, t_jump) over the rows up to MARGIN before the jump
+    (a blow-up grows over a few steps) when ΔP/ΔPc at the cut is at least FALL below that
+    peak (the peak had passed), else None; t_jump is None for a run without a jump."""
+    onset = next((k for k in range(1, len(ratios)) if abs(ratios[k][1] - ratios[k - 1][1]) > JUMP or ratios[k][1] < 0.5), None)
+    window = ratios[:max(0, (len(ratios) if onset is None else onset) - MARGIN)]
     if not window:
         return None
     t_peak, peak = max(window, key=lambda p: p[1])
     t_cut, last = window[-1]
     if last > (1.0 - FALL) * peak:
         return None
+    return peak, t_peak, t_cut, last, None if onset is None else ratios[onset][0]
+
+
+def peak_passed(row, sweep_dir):
+    """A failed run whose ΔP/ΔPc peak had clearly passed before its blow-up: (f, note)."""
+    b = before_jump(series_ratios(row, sweep_dir))
+    if b is None:
+        return None
+    peak, t_peak, t_cut, last, _ = b
     note = (f"the peak ΔP/ΔPc = {peak:.4g} at t = {t_peak:.4g} s had passed (ΔP/ΔPc {last:.4g} at t = {t_cut:.4g} s); "
             f"the run failed later: {clean(row.get('reason'))}")
     return 1.0 / peak, note
+
+
+def late_jump(row, sweep_dir, f):
+    """A finished run whose largest ΔP/ΔPc is a jump after its real peak had passed (the
+    re-expanding capsule meeting the diverging wall of the coarse capillary): (f from before
+    the jump, note); None where the run has no jump or its peak was not passed before it."""
+    b = before_jump(series_ratios(row, sweep_dir))
+    if b is None or b[4] is None or 1.0 / b[0] <= f * (1.0 + 1e-12):
+        return None
+    peak, t_peak, _, _, t_jump = b
+    return 1.0 / peak, f"a jump of ΔP/ΔPc at t = {t_jump:.4g} s after the peak {peak:.4g} at t = {t_peak:.4g} s is left out (f with it {f:.4g})"
 
 
 def pair_errors(table, finer, gain, dirs):
@@ -174,6 +194,10 @@ def map_rows(root):
             partial = peak_passed(row, dirs[0]) if st in ("failed", "sealed") else None
             if partial:
                 st, (f, diagnosis) = "ok", partial
+            elif st == "ok":
+                jump = late_jump(row, dirs[0], f)
+                if jump:
+                    (f, diagnosis), mean = jump, ""
             rel = relative_error(k, errors) if f is not None else None
             out.append({
                 "scene": scene, "law": k[4], "radius_ratio": k[0], "preinflation": k[1], "beta": k[2],
