@@ -107,7 +107,7 @@ def status(row, sweep_dir):
     if row.get("status") == "done" and f is not None:
         return "ok", ""
     if row.get("status") in ("pending", "incomplete"):
-        return "pending", row["status"]
+        return "pending", "not run yet (the sweep resumes it)"
     reason = clean(row.get("reason") or row.get("status") or "not run")
     if not reason.startswith("sealed throat"):
         return "failed", reason

@@ -30,6 +30,8 @@ pub enum Status {
     Sealed,
     /// The run failed; f is not known.
     Failed,
+    /// The sweep has not run the point yet (it resumes); f is not known.
+    Pending,
 }
 
 impl Status {
@@ -39,6 +41,7 @@ impl Status {
             Status::Ok => "ok",
             Status::Sealed => "sealed",
             Status::Failed => "failed",
+            Status::Pending => "pending",
         }
     }
 }
@@ -245,13 +248,14 @@ impl Cell<'_> {
         }
     }
 
-    /// `ok`, `sealed` or `failed`.
+    /// `ok`, `sealed`, `failed` or `pending`.
     fn status(&self) -> Result<Status> {
         match self.text {
             "ok" => Ok(Status::Ok),
             "sealed" => Ok(Status::Sealed),
             "failed" => Ok(Status::Failed),
-            _ => Err(self.bad("is not one of ok, sealed, failed")),
+            "pending" => Ok(Status::Pending),
+            _ => Err(self.bad("is not one of ok, sealed, failed, pending")),
         }
     }
 }
