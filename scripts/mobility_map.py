@@ -155,14 +155,30 @@ def late_jump(row, sweep_dir, f):
     return 1.0 / peak, f"a jump of ΔP/ΔPc at t = {t_jump:.4g} s after the peak {peak:.4g} at t = {t_peak:.4g} s is left out (f with it {f:.4g})"
 
 
+def resolved(row, sweep_dir):
+    """(status, f, passage mean, diagnosis) of a sweep row with the rules of the module doc."""
+    st, diagnosis = status(row, sweep_dir)
+    f = number(row.get("mobility_f")) if st == "ok" else None
+    mean = row.get("dp_mean_passage_ratio", "") if st == "ok" else ""
+    partial = peak_passed(row, sweep_dir) if st in ("failed", "sealed") else None
+    if partial:
+        st, (f, diagnosis) = "ok", partial
+    elif st == "ok":
+        jump = late_jump(row, sweep_dir, f)
+        if jump:
+            (f, diagnosis), mean = jump, ""
+    return st, f, mean, diagnosis
+
+
 def pair_errors(table, finer, gain, dirs):
-    """{key: relative error of the table point} from the pairs that both finished; gain = r^p."""
+    """{key: relative error of the table point} from the pairs whose two points have an f
+    (resolved as the map's); gain = r^p."""
     out = {}
     for k, fine in finer.items():
-        coarse = table.get(k)
-        fc = number(coarse.get("mobility_f")) if coarse else None
-        ff = number(fine.get("mobility_f"))
-        if fc and ff and status(coarse, dirs[0])[0] == "ok" and status(fine, dirs[1])[0] == "ok":
+        if k not in table:
+            continue
+        fc, ff = resolved(table[k], dirs[0])[1], resolved(fine, dirs[1])[1]
+        if fc and ff:
             out[k] = abs(fc - ff) * gain / (gain - 1.0) / fc
     return out
 
@@ -188,16 +204,7 @@ def map_rows(root):
         errors = pair_errors(table, finer, ratio ** order, dirs)
         for k in sorted(table, key=lambda k: (k[4], k[0], k[1], k[2], k[3])):
             row = table[k]
-            st, diagnosis = status(row, dirs[0])
-            f = number(row.get("mobility_f")) if st == "ok" else None
-            mean = row.get("dp_mean_passage_ratio", "") if st == "ok" else ""
-            partial = peak_passed(row, dirs[0]) if st in ("failed", "sealed") else None
-            if partial:
-                st, (f, diagnosis) = "ok", partial
-            elif st == "ok":
-                jump = late_jump(row, dirs[0], f)
-                if jump:
-                    (f, diagnosis), mean = jump, ""
+            st, f, mean, diagnosis = resolved(row, dirs[0])
             rel = relative_error(k, errors) if f is not None else None
             out.append({
                 "scene": scene, "law": k[4], "radius_ratio": k[0], "preinflation": k[1], "beta": k[2],
