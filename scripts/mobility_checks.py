@@ -22,12 +22,7 @@ if os.path.exists(VENV) and os.path.realpath(sys.prefix) != os.path.realpath(os.
     os.execv(VENV, [VENV, os.path.abspath(__file__)] + sys.argv[1:])
 
 
-def number(text):
-    try:
-        x = float(text)
-    except (TypeError, ValueError):
-        return None
-    return x if math.isfinite(x) else None
+from mobility_map import number  # noqa: E402  (scripts/ is the script's directory)
 
 
 def load(root, name):
@@ -93,13 +88,18 @@ def fit_exponent(rows, col, scale_col):
     return slopes
 
 
+def stiffness_and_size(rows, keys):
+    """The two statements both scenes share: f falls as Ca_s falls, larger ā gives lower f."""
+    k, n = monotone_in(rows, "ca_s", keys, "mobility_f", True)
+    line("f falls as Ca_s falls", k, n, "Pairs: neighbouring Ca_s, the other axes fixed.")
+    k, n = monotone_in(rows, "radius_ratio", keys, "mobility_f", False)
+    line("larger ā gives lower f", k, n, "Pairs: neighbouring ā, the other axes fixed.")
+
+
 def channel(rows):
     keys = ["radius_ratio", "preinflation", "beta", "ca_s"]
     print("\n### Channel (Table 5.1, Hooke)\n")
-    k, n = monotone_in(rows, "ca_s", keys, "mobility_f", True)
-    line("f falls as Ca_s falls", k, n, "Pairs: neighbouring Ca_s at fixed ā, α, β.")
-    k, n = monotone_in(rows, "radius_ratio", keys, "mobility_f", False)
-    line("larger ā gives lower f", k, n, "Pairs: neighbouring ā at fixed α, β, Ca_s.")
+    stiffness_and_size(rows, keys)
     k, n = monotone_in(rows, "preinflation", keys, "mobility_f", False)
     dp = [abs(number(b["mobility_f"]) / number(a["mobility_f"]) - 1) for g in groups(rows, "preinflation", keys).values() for (_, a), (_, b) in zip(g, g[1:])]
     line("f falls slightly as α rises", k, n, f"Median |change of f| per α step {sorted(dp)[len(dp) // 2]:.2%}." if dp else "")
@@ -127,10 +127,7 @@ def similar(rows):
 def capillary(rows):
     keys = ["radius_ratio", "preinflation", "ca_s", "law"]
     print("\n### Capillary (Table 5.3, β = 0.43)\n")
-    k, n = monotone_in(rows, "ca_s", keys, "mobility_f", True)
-    line("f falls as Ca_s falls", k, n, "")
-    k, n = monotone_in(rows, "radius_ratio", keys, "mobility_f", False)
-    line("larger ā gives lower f", k, n, "")
+    stiffness_and_size(rows, keys)
     dp = [abs(number(b["mobility_f"]) / number(a["mobility_f"]) - 1) for g in groups(rows, "preinflation", keys).values() for (_, a), (_, b) in zip(g, g[1:])]
     if dp:
         print(f"- **f depends weakly on α**: median |change of f| per α step {sorted(dp)[len(dp) // 2]:.2%}, largest {max(dp):.2%} ({len(dp)} pairs).")
