@@ -17,9 +17,10 @@ the channel, 2 for the capillary; tolerance halved) give, with the order p of f 
 the scene's resolution study (docs/performance.md: channel 0.98, capillary 1.55), the table
 point's error
     e = |f_h − f_{h/r}| · r^p / (r^p − 1)
-(Richardson: f_h = f* + C h^p). Each pair's relative error e/f_h is carried to every point of
-the same scene and law: a point takes the largest relative error among the pairs of its scene
-and law nearest to it in ln Ca_s, times its own f. The points with a pair of their own use it.
+(Richardson: f_h = f* + C h^p). Each pair's relative error e/f_h is carried to the points of
+the same scene and law: a point takes the largest relative error among the pairs of its ā (of
+the two pair ā around it where it has none) nearest to it in ln Ca_s, times its own f. The
+points with a pair of their own use it.
 
 A failed point whose peak had clearly passed is kept, status ok, with f = ΔPc/ΔPmax over its
 steps before the blow-up (20 steps before the first jump of ΔP/ΔPc by more than 0.1 in a
@@ -184,15 +185,22 @@ def pair_errors(table, finer, gain, dirs):
 
 
 def relative_error(k, errors):
-    """The rule of the module doc: the point's own pair, else the largest relative error among
-    the pairs of the same law nearest in ln Ca_s."""
+    """The rule of the module doc: the point's own pair, else, among the pairs of the same law,
+    those of the point's ā (of the two pair ā around it where it has none, the nearest one
+    outside their range), and of those the ones nearest in ln Ca_s; the largest of their
+    relative errors."""
     if k in errors:
         return errors[k]
-    same = [(abs(math.log(e[3] / k[3])), v) for e, v in errors.items() if e[4] == k[4]]
+    same = {e: v for e, v in errors.items() if e[4] == k[4]}
     if not same:
         return None
-    near = min(d for d, _ in same)
-    return max(v for d, v in same if d <= near + 1e-12)
+    sizes = sorted({e[0] for e in same})
+    below = [a for a in sizes if a <= k[0]]
+    above = [a for a in sizes if a >= k[0]]
+    near = {below[-1] if below else above[0], above[0] if above else below[-1]}
+    cands = [(abs(math.log(e[3] / k[3])), v) for e, v in same.items() if e[0] in near]
+    d = min(c[0] for c in cands)
+    return max(v for c, v in cands if c <= d + 1e-12)
 
 
 def map_rows(root):
