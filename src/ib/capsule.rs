@@ -6,7 +6,7 @@ use super::{coupling, Locator};
 use crate::error::{Error, Result};
 use crate::flow::problem::LocalField;
 use crate::flow::FluidProblem;
-use crate::membrane::folds::{first_crossing, repair_folds};
+use crate::membrane::folds::{first_crossing, repair_axis_folds, repair_folds};
 use crate::membrane::forces::MembraneForces;
 use crate::membrane::metrics::{conserve_volume, conserve_volume_weighted, metrics, Measure, Metrics};
 use crate::membrane::remesh::{remesh, RemeshReport};
@@ -137,9 +137,19 @@ impl CapsuleStage {
     ) -> Result<()> {
         let x0 = self.membrane.points.clone();
         let k1 = coupling::velocities(comm, problem, field, locs0)?;
+        let half = self.membrane.topology == Topology::OpenHalf;
+        // an RK4 stage of a point next to a pole may land just across the symmetry axis: its
+        // velocity there is the mirror image of the velocity at (x, −y)
         let vel = |pts: &[[f64; 2]]| -> Result<Vec<[f64; 2]>> {
-            let locs = coupling::locate_all(locator, pts)?;
-            coupling::velocities(comm, problem, field, &locs)
+            let mirrored: Vec<[f64; 2]> = pts.iter().map(|p| if half { [p[0], p[1].abs()] } else { *p }).collect();
+            let locs = coupling::locate_all(locator, &mirrored)?;
+            let mut v = coupling::velocities(comm, problem, field, &locs)?;
+            for (u, p) in v.iter_mut().zip(pts) {
+                if half && p[1] < 0.0 {
+                    u[1] = -u[1];
+                }
+            }
+            Ok(v)
         };
         let shifted = |k: &[[f64; 2]], a: f64| -> Vec<[f64; 2]> {
             x0.iter().zip(k).map(|(p, v)| [p[0] + a * v[0], p[1] + a * v[1]]).collect()
@@ -278,13 +288,22 @@ impl CapsuleStage {
 
     /// Cut grid-scale folds out of the membrane ([`crate::membrane::folds::repair_folds`],
     /// `numerics.max_fold`); a wider loop is a solver failure.
+    /// Folds across the symmetry axis first ([`repair_axis_folds`]: a point next to a pole
+    /// pushed across it), then those within the membrane.
     pub fn repair_folds(&mut self) -> Result<usize> {
-        repair_folds(&mut self.membrane, self.numerics.max_fold, first_crossing).map_err(|u| {
+        let axis = repair_axis_folds(&mut self.membrane, self.numerics.max_fold).map_err(|u| {
+            Error::Solve(format!(
+                "membrane point {} at ({:.6e}, {:.6e}) m crossed the symmetry axis farther than numerics.max_fold = {} points from a pole",
+                u.j, u.at[0], u.at[1], self.numerics.max_fold
+            ))
+        })?;
+        let inner = repair_folds(&mut self.membrane, self.numerics.max_fold, first_crossing).map_err(|u| {
             Error::Solve(format!(
                 "the membrane crosses itself: segments {} and {} near ({:.6e}, {:.6e}) m",
                 u.i, u.j, u.at[0], u.at[1]
             ))
-        })
+        })?;
+        Ok(axis + inner)
     }
 
     /// Normal shift restoring the enclosed area/volume, uniform, or (`numerics.contact_fade`)

@@ -1,5 +1,6 @@
 //! Grid-scale folds: a compressed membrane without bending stiffness can zig-zag until two
-//! segments a few points apart cross. Such a fold is cut out; a larger loop is a failure.
+//! segments a few points apart cross, or (open half membranes) a point next to a pole crosses
+//! the symmetry axis. Such a fold is cut out; a larger loop is a failure.
 
 use super::curve::{Membrane, Topology};
 
@@ -49,6 +50,56 @@ pub fn repair_folds(
     Ok(cut)
 }
 
+/// Folds across the symmetry axis of an open half membrane (channel and capillary): a point
+/// next to a pole that has crossed the axis (y < 0) is a fold of the membrane with its mirror
+/// image, the same grid-scale fold [`repair_folds`] cuts inside the membrane. At each end, the
+/// points from the pole to the last crossed one (at most `max_fold` from the pole) are cut and
+/// the pole moves to where the segment after them crosses the axis; the merged segment takes
+/// the stretch of the segment after it (the tension stays continuous) and the
+/// reference-length-weighted reference radius of the cut ones. A crossed point farther from a
+/// pole, or a membrane left with fewer than 8 points, is [`Unrepairable`]. Returns the cuts.
+pub fn repair_axis_folds(m: &mut Membrane, max_fold: usize) -> Result<usize, Unrepairable> {
+    if m.topology != Topology::OpenHalf {
+        return Ok(0);
+    }
+    let n = m.n_points();
+    if let Some(k) = (max_fold + 1..n.saturating_sub(max_fold + 1)).find(|&k| m.points[k][1] < 0.0) {
+        return Err(Unrepairable { i: 0, j: k, at: m.points[k] });
+    }
+    let front = cut_axis_fold(m, max_fold)?;
+    reverse(m);
+    let rear = cut_axis_fold(m, max_fold);
+    reverse(m);
+    Ok(front + rear?)
+}
+
+/// [`repair_axis_folds`] at the pole of point 0.
+fn cut_axis_fold(m: &mut Membrane, max_fold: usize) -> Result<usize, Unrepairable> {
+    let n = m.n_points();
+    let Some(k) = (1..=max_fold.min(n - 2)).rev().find(|&k| m.points[k][1] < 0.0) else { return Ok(0) };
+    if n - k < 8 {
+        return Err(Unrepairable { i: 0, j: k, at: m.points[k] });
+    }
+    let (a, b) = (m.points[k], m.points[k + 1]);
+    let pole = [a[0] + (b[0] - a[0]) * (-a[1]) / (b[1] - a[1]), 0.0];
+    let stretch = m.length(k + 1) / m.ref_length[k + 1];
+    let lref: f64 = m.ref_length[..=k].iter().sum();
+    let rref = m.ref_length[..=k].iter().zip(&m.ref_radius[..=k]).map(|(l, r)| l * r).sum::<f64>() / lref;
+    m.points.splice(..=k, [pole]);
+    let chord = m.length(0);
+    let new_ref = if stretch > 0.0 && chord > 0.0 { chord / stretch } else { lref };
+    m.ref_length.splice(..=k, [new_ref]);
+    m.ref_radius.splice(..=k, [rref]);
+    Ok(1)
+}
+
+/// Reverse the order of the points (and segments) of `m`.
+fn reverse(m: &mut Membrane) {
+    m.points.reverse();
+    m.ref_length.reverse();
+    m.ref_radius.reverse();
+}
+
 /// Mean stretch λ1 of the segments just before i and just after j (those that exist).
 fn neighbour_stretch(m: &Membrane, i: usize, j: usize) -> f64 {
     let ns = m.n_segments();
@@ -83,6 +134,38 @@ mod tests {
         for l in m.stretch() {
             assert!((l - 1.1).abs() < 0.05, "stretch {l}");
         }
+    }
+
+    #[test]
+    fn a_point_across_the_axis_is_cut_at_either_pole_with_continuous_stretch() {
+        // a stretched half circle (λ = 1.1): the points next to the front pole pushed across
+        // the axis, and one next to the rear pole
+        let mut m = Membrane::circle(Topology::OpenHalf, [0.0, 0.0], 1.0, 0.1, 41);
+        m.points[1][1] = -0.01;
+        m.points[2][1] = -0.005;
+        let n = m.n_points();
+        m.points[n - 2][1] = -0.02;
+        let cuts = repair_axis_folds(&mut m, 4).unwrap();
+        assert_eq!(cuts, 2);
+        assert_eq!(m.n_points(), n - 3);
+        assert!(m.points.iter().all(|p| p[1] >= 0.0));
+        assert_eq!((m.points[0][1], m.points[m.n_points() - 1][1]), (0.0, 0.0));
+        assert_eq!(m.ref_length.len(), m.n_segments());
+        // the merged end segments take their neighbour's stretch
+        let l = m.stretch();
+        assert!((l[0] - l[1]).abs() < 1e-12 && (l[l.len() - 1] - l[l.len() - 2]).abs() < 1e-12, "{l:?}");
+        // nothing to cut: unchanged
+        let before = m.clone();
+        assert_eq!(repair_axis_folds(&mut m, 4).unwrap(), 0);
+        assert_eq!(m.points, before.points);
+    }
+
+    #[test]
+    fn a_point_across_the_axis_far_from_a_pole_is_not_repairable() {
+        let mut m = Membrane::circle(Topology::OpenHalf, [0.0, 0.0], 1.0, 0.0, 41);
+        m.points[10][1] = -0.01;
+        let err = repair_axis_folds(&mut m, 4).unwrap_err();
+        assert_eq!(err.j, 10);
     }
 
     #[test]
