@@ -206,15 +206,16 @@ def map_plots(root, out):
             if not fams:
                 continue
             fig, ax = plt.subplots(figsize=(7.5, 5.0))
-            for fam in sorted(fams):
+            for i, fam in enumerate(sorted(fams)):
                 rs = sorted(fams[fam], key=lambda r: float(r["ca_s"]))
                 x = [float(r["ca_s"]) for r in rs]
                 y = [float(r["f"]) for r in rs]
                 e = [float(r["f_error"]) if r["f_error"] else 0.0 for r in rs]
-                line = ax.errorbar(x, y, yerr=e, marker="o", ms=4, capsize=2, lw=1, label=f"ā {fam[0]}, α {fam[1]}, β {fam[2]}")
+                color = plt.cm.tab20(i % 20)
+                ax.errorbar(x, y, yerr=e, marker="o", ms=4, capsize=2, lw=1, color=color, label=f"ā {fam[0]}, α {fam[1]}, β {fam[2]}")
                 late = [(a, b) for a, b, r in zip(x, y, rs) if r["diagnosis"]]
                 if late:
-                    ax.plot(*zip(*late), "o", mfc="white", mec=line[0].get_color(), ms=7)
+                    ax.plot(*zip(*late), "o", mfc="white", mec=color, ms=7)
             ax.set_xscale("log")
             ax.set_xlabel("Ca_s")
             ax.set_ylabel("f = ΔPc / ΔPmax")
