@@ -22,7 +22,8 @@ if os.path.exists(VENV) and os.path.realpath(sys.prefix) != os.path.realpath(os.
     os.execv(VENV, [VENV, os.path.abspath(__file__)] + sys.argv[1:])
 
 
-from mobility_map import number  # noqa: E402  (scripts/ is the script's directory)
+import mobility_map  # noqa: E402  (scripts/ is the script's directory)
+from mobility_map import number  # noqa: E402
 
 
 def load(root, name):
@@ -229,6 +230,33 @@ def map_plots(root, out):
             print(f"wrote {path}", file=sys.stderr)
 
 
+def pairs_table(root):
+    """The error pairs (a table point and its finer rerun) as a Markdown table, with the
+    estimate e = |f_h − f_{h/r}| r^p/(r^p − 1) of scripts/mobility_map.py."""
+    print("\n| scene | law | ā | α | β | Ca_s | f, table | f, finer | error estimate of the table's f |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    spread = []
+    for scene, table_name, error_name, ratio, order, fixed in mobility_map.TABLES:
+        dirs = [os.path.join(root, "data", "sweeps", n) for n in (table_name, error_name)]
+        table = mobility_map.read_sweep(os.path.join(dirs[0], "sweep.csv"), fixed)
+        finer = mobility_map.read_sweep(os.path.join(dirs[1], "sweep.csv"), fixed)
+        gain = ratio ** order
+        for k in sorted(finer, key=lambda k: (k[4], k[0], k[3])):
+            rc = mobility_map.resolved(table[k], dirs[0]) if k in table else ("missing", None)
+            rf = mobility_map.resolved(finer[k], dirs[1])
+            (fc, ff) = (rc[1], rf[1])
+            cell = lambda r: r[0] if r[1] is None else f"{r[1]:.4f}"
+            est = "–"
+            if fc and ff:
+                e = abs(fc - ff) * gain / (gain - 1.0) / fc
+                spread.append(e)
+                est = f"{e:.2%}"
+            print(f"| {scene.split('_')[1]} | {k[4]} | {k[0]:g} | {k[1]:g} | {k[2]:g} | {k[3]:g} | {cell(rc)} | {cell(rf)} | {est} |")
+    if spread:
+        spread.sort()
+        print(f"\n{len(spread)} pairs: relative error estimates from {spread[0]:.2%} to {spread[-1]:.2%}, median {spread[len(spread) // 2]:.2%}.")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", default=ROOT)
@@ -240,6 +268,7 @@ def main():
     print(f"Finished points: channel {len(ch)}, capillary {len(ca)} (scripts/mobility_checks.py).")
     channel(ch)
     capillary(ca)
+    pairs_table(a.root)
     map_table(a.root)
 
 
