@@ -257,6 +257,40 @@ def pairs_table(root):
         print(f"\n{len(spread)} pairs: relative error estimates from {spread[0]:.2%} to {spread[-1]:.2%}, median {spread[len(spread) // 2]:.2%}.")
 
 
+# f of the thesis-mesh runs in docs/results.md (channel 27×243, capillary 29×261, Δt = 1e-4 s;
+# ā = 1.63, α = 0.1, β = 0.43): (scene, law, Ca_s) -> f
+THESIS_MESH = {
+    ("constricted_channel", "hooke", 0.02): 0.5704, ("constricted_channel", "hooke", 0.06): 0.7181,
+    ("constricted_channel", "hooke", 0.1): 0.7708,
+    ("constricted_capillary", "hooke", 0.02): 0.4527, ("constricted_capillary", "hooke", 0.06): 0.6288,
+    ("constricted_capillary", "hooke", 0.1): 0.6991,
+    ("constricted_capillary", "skalak", 0.02): 0.3420, ("constricted_capillary", "skalak", 0.06): 0.4966,
+    ("constricted_capillary", "skalak", 0.1): 0.5632,
+}
+
+
+def thesis_mesh_check(root):
+    """The map's nodes at ā = 1.63, α = 0.1, β = 0.43 against the thesis-mesh runs: is the
+    difference within the node's error estimate?"""
+    with open(os.path.join(root, "data", "mobility_map.csv"), newline="") as fh:
+        rows = {(r["scene"], r["law"], float(r["ca_s"])): r for r in csv.DictReader(fh)
+                if (float(r["radius_ratio"]), float(r["preinflation"]), float(r["beta"])) == (1.63, 0.1, 0.43)}
+    print("\n| scene | law | Ca_s | f, map | its error estimate | f, thesis mesh | difference | within the estimate |")
+    print("|---|---|---|---|---|---|---|---|")
+    within = total = 0
+    for (scene, law, ca), ref in THESIS_MESH.items():
+        r = rows.get((scene, law, ca))
+        if r is None or r["status"] != "ok":
+            print(f"| {scene.split('_')[1]} | {law} | {ca:g} | {r['status'] if r else 'missing'} | | {ref:.4f} | | |")
+            continue
+        f, e = float(r["f"]), float(r["f_error"]) if r["f_error"] else None
+        ok = e is not None and abs(f - ref) <= e
+        within, total = within + ok, total + 1
+        es = f"{e:.4f}" if e is not None else "–"
+        print(f"| {scene.split('_')[1]} | {law} | {ca:g} | {f:.4f} | {es} | {ref:.4f} | {f - ref:+.4f} ({(f - ref) / ref:+.2%}) | {'yes' if ok else 'no'} |")
+    print(f"\n{within} of {total} within the estimate.")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", default=ROOT)
@@ -269,6 +303,7 @@ def main():
     channel(ch)
     capillary(ca)
     pairs_table(a.root)
+    thesis_mesh_check(a.root)
     map_table(a.root)
 
 
