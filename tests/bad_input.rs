@@ -151,7 +151,8 @@ fn check_accepts_the_shipped_cases() {
 }
 
 /// A run that fails (here the coarse constricted capillary at Δt = 1e-3 s with the explicit
-/// membrane update, where the stiff membrane is advanced past the axis or crosses itself)
+/// membrane update, past the explicit-coupling limit: at t = 0.42 s the membrane is advanced
+/// past the axis, and since the axis fold is cut, the fluid solve diverges at that step)
 /// stops with exit 3 naming the step, after writing everything up to the last good step, with
 /// "converged": false in summary.json.
 #[test]
@@ -162,7 +163,7 @@ fn solver_failure_exits_3_after_flushing() {
     let s = summary(&out);
     assert_eq!(s["converged"], false);
     let why = s["failure"].as_str().unwrap();
-    assert!(why.contains("left the fluid domain") || why.contains("crosses itself"), "{s}");
+    assert!(why.contains("left the fluid domain") || why.contains("crosses itself") || why.contains("Newton did not converge"), "{s}");
     let (_, rows) = series(&out);
     assert_eq!(rows.len() as u64, s["steps"].as_u64().unwrap());
     assert!(out.join("fields.xdmf").exists() && out.join("fields.h5").exists());
