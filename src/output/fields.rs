@@ -225,65 +225,12 @@ impl FieldWriter {
         let (n, m) = (mesh.nodes.len(), mesh.cells.len());
         let file = hdf5::File::open_rw(&h5_path).at(&h5_path)?;
 
-        // ---- the stored mesh
-        let shape = |name: &str| -> Result<Vec<usize>, OutputError> {
-            file.dataset(name)
-                .map(|d| d.shape())
-                .map_err(|e| OutputError::at(&p, format!("no dataset /{name} ({e}); not a fields.h5?")))
-        };
-        let (ns, cs) = (shape("mesh/nodes")?, shape("mesh/cells")?);
-        if ns.len() != 2 || ns[1] != 3 || cs.len() != 2 || cs[1] != 4 {
-            return Err(OutputError::at(
-                &p,
-                format!("stored mesh has shapes nodes {ns:?}, cells {cs:?} (expected N×3, M×4)"),
-            ));
-        }
-        if ns[0] != n || cs[0] != m {
-            return Err(OutputError::at(
-                &p,
-                format!(
-                    "stored mesh has {} nodes and {} cells, the given mesh {n} nodes and {m} cells; cannot resume",
-                    ns[0], cs[0]
-                ),
-            ));
-        }
-
-        // ---- the snapshot groups, in number order
-        let mut groups: Vec<(usize, String, f64)> = Vec::new();
-        for name in file.member_names().at(&p)? {
-            let Some(num) = name.strip_prefix("step_") else { continue };
-            let Ok(idx) = num.parse::<usize>() else { continue };
-            let t = file
-                .group(&name)
-                .and_then(|g| g.attr("time"))
-                .and_then(|a| a.read_scalar::<f64>())
-                .map_err(|e| OutputError::at(&p, format!("/{name}: no readable time attribute ({e})")))?;
-            groups.push((idx, name, t));
-        }
-        groups.sort_by_key(|g| g.0);
+        check_stored_mesh(&file, &p, n, m)?;
+        let groups = snapshot_groups(&file, &p)?;
         let limit = t_keep + 1e-12 * t_keep.abs();
         let (kept, dropped): (Vec<_>, Vec<_>) = groups.into_iter().partition(|g| g.2 <= limit);
-
-        // ---- rebuild the step list from the kept groups (validate before deleting anything)
-        let mut steps: Vec<StepInfo> = Vec::with_capacity(kept.len());
-        for (_, name, t) in &kept {
-            let bad = |msg: String| OutputError::at(&p, format!("/{name}: {msg}; cannot resume"));
-            if let Some(prev) = steps.last() {
-                if *t <= prev.t {
-                    return Err(bad(format!("time {t:e} does not increase (/{} has {:e})", prev.group, prev.t)));
-                }
-            }
-            let g = file.group(name).map_err(|e| bad(e.to_string()))?;
-            for (ds, want) in [("velocity", vec![n, 3]), ("pressure", vec![n]), ("cell_pressure", vec![m])] {
-                match g.dataset(ds) {
-                    Ok(d) if d.shape() == want => {}
-                    Ok(d) => return Err(bad(format!("dataset {ds} has shape {:?}, expected {want:?}", d.shape()))),
-                    Err(e) => return Err(bad(format!("no dataset {ds} ({e})"))),
-                }
-            }
-            let membrane = stored_membrane(&g, &bad)?;
-            steps.push(StepInfo { t: *t, group: name.clone(), membrane });
-        }
+        // validate the kept groups before deleting anything
+        let steps = kept_steps(&file, &p, &kept, n, m)?;
         let next_index = kept.last().map_or(0, |g| g.0 + 1);
 
         // ---- delete the snapshots after t_keep
@@ -634,6 +581,70 @@ fn checked_membrane(p: &Path, poly: &Polyline) -> Result<(Vec<f64>, Vec<i64>, Ve
 
 /// Test fixtures shared with the render check: a curved channel of nex×ney Q2 elements passed
 /// as 4 sub-quads each, an analytic field on it and a circle polyline.
+
+/// The stored mesh of a fields.h5 being resumed has N×3 nodes and M×4 cells with `n`, `m`
+/// those of the given mesh.
+fn check_stored_mesh(file: &hdf5::File, p: &Path, n: usize, m: usize) -> Result<(), OutputError> {
+    let shape = |name: &str| -> Result<Vec<usize>, OutputError> {
+        file.dataset(name)
+            .map(|d| d.shape())
+            .map_err(|e| OutputError::at(p, format!("no dataset /{name} ({e}); not a fields.h5?")))
+    };
+    let (ns, cs) = (shape("mesh/nodes")?, shape("mesh/cells")?);
+    if ns.len() != 2 || ns[1] != 3 || cs.len() != 2 || cs[1] != 4 {
+        return Err(OutputError::at(p, format!("stored mesh has shapes nodes {ns:?}, cells {cs:?} (expected N×3, M×4)")));
+    }
+    if ns[0] != n || cs[0] != m {
+        return Err(OutputError::at(
+            p,
+            format!("stored mesh has {} nodes and {} cells, the given mesh {n} nodes and {m} cells; cannot resume", ns[0], cs[0]),
+        ));
+    }
+    Ok(())
+}
+
+/// The snapshot groups `/step_NNNNNN` of a fields.h5 as (number, name, time), in number order.
+fn snapshot_groups(file: &hdf5::File, p: &Path) -> Result<Vec<(usize, String, f64)>, OutputError> {
+    let mut groups = Vec::new();
+    for name in file.member_names().at(p)? {
+        let Some(num) = name.strip_prefix("step_") else { continue };
+        let Ok(idx) = num.parse::<usize>() else { continue };
+        let t = file
+            .group(&name)
+            .and_then(|g| g.attr("time"))
+            .and_then(|a| a.read_scalar::<f64>())
+            .map_err(|e| OutputError::at(p, format!("/{name}: no readable time attribute ({e})")))?;
+        groups.push((idx, name, t));
+    }
+    groups.sort_by_key(|g| g.0);
+    Ok(groups)
+}
+
+/// The step list rebuilt from the kept groups: strictly increasing times, the three fluid
+/// datasets with the mesh's sizes, a readable membrane (Err naming the group otherwise).
+fn kept_steps(file: &hdf5::File, p: &Path, kept: &[(usize, String, f64)], n: usize, m: usize) -> Result<Vec<StepInfo>, OutputError> {
+    let mut steps: Vec<StepInfo> = Vec::with_capacity(kept.len());
+    for (_, name, t) in kept {
+        let bad = |msg: String| OutputError::at(p, format!("/{name}: {msg}; cannot resume"));
+        if let Some(prev) = steps.last() {
+            if *t <= prev.t {
+                return Err(bad(format!("time {t:e} does not increase (/{} has {:e})", prev.group, prev.t)));
+            }
+        }
+        let g = file.group(name).map_err(|e| bad(e.to_string()))?;
+        for (ds, want) in [("velocity", vec![n, 3]), ("pressure", vec![n]), ("cell_pressure", vec![m])] {
+            match g.dataset(ds) {
+                Ok(d) if d.shape() == want => {}
+                Ok(d) => return Err(bad(format!("dataset {ds} has shape {:?}, expected {want:?}", d.shape()))),
+                Err(e) => return Err(bad(format!("no dataset {ds} ({e})"))),
+            }
+        }
+        let membrane = stored_membrane(&g, &bad)?;
+        steps.push(StepInfo { t: *t, group: name.clone(), membrane });
+    }
+    Ok(steps)
+}
+
 #[cfg(test)]
 pub(crate) mod fixture {
     use super::*;
