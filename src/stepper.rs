@@ -134,22 +134,20 @@ fn finished(comm: &SimpleCommunicator, ctl: &TimeControl, clock: &Clock, capsule
     if done {
         return true;
     }
+    let Some(c) = capsule.filter(|c| c.membrane.topology == Topology::OpenHalf) else { return false };
+    let m = c.metrics();
     // a capsule reaching the outlet has passed the throat: the run ends there
-    match capsule {
-        Some(c) if c.membrane.topology == Topology::OpenHalf && c.metrics().front_x >= outlet_x => {
-            if comm.rank() == 0 {
-                eprintln!("the capsule front reached the outlet region (x ≥ {outlet_x:.4e} m) at t = {:.6e} s: the run ends here", clock.t);
-            }
-            true
-        }
-        Some(c) if c.membrane.topology == Topology::OpenHalf && ctl.passage_end_x.is_some_and(|x| c.metrics().rear_x >= x) => {
-            if comm.rank() == 0 {
-                eprintln!("the capsule rear passed the constricted half (x ≥ {:.4e} m) at t = {:.6e} s: the run ends here (time.end_after_passage)", ctl.passage_end_x.unwrap_or(0.0), clock.t);
-            }
-            true
-        }
-        _ => false,
+    let why = if m.front_x >= outlet_x {
+        format!("the capsule front reached the outlet region (x ≥ {outlet_x:.4e} m)")
+    } else if let Some(x) = ctl.passage_end_x.filter(|&x| m.rear_x >= x) {
+        format!("the capsule rear passed the constricted half (x ≥ {x:.4e} m; time.end_after_passage)")
+    } else {
+        return false;
+    };
+    if comm.rank() == 0 {
+        eprintln!("{why} at t = {:.6e} s: the run ends here", clock.t);
     }
+    true
 }
 
 /// The explicit-coupling limit of the current membrane: it bounds Δt of the explicit update;
