@@ -269,8 +269,10 @@ class MobilityMap:
             c = (key(float(r["radius_ratio"])), key(float(r["preinflation"])))
             ca, status = float(r["ca_s"]), r["status"]
             m, f = number(r["dp_mean_passage_ratio"]), number(r["f"])
-            if status not in ("ok", "sealed", "failed"):
+            if status not in ("ok", "sealed", "failed", "pending", "excluded"):
                 raise MapError(f"{source}: unknown status {status!r}")
+            if status in ("pending", "excluded"):
+                status = "failed"          # not run: f unknown, as for a failed node
             if status == "ok" and (m is None or f is None):
                 status = "failed"          # an ok node without m or f counts as failed
             nodes.setdefault(c, []).append((ca, status, m, f))

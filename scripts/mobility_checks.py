@@ -5,7 +5,8 @@ Tables 5.1 and 5.3 (issue 14; docs/mobility.md, "The thesis's statements").
     scripts/mobility_checks.py [--root DIR] [--plots DIR] > checks.md
 
 Reads data/sweeps/table_5_1/sweep.csv (channel) and data/sweeps/table_5_3/sweep.csv
-(capillary); only finished points count. Prints Markdown: per statement, the numbers that
+(capillary) with f from data/mobility_map.csv (scripts/mobility_map.py): the points with f in
+the map count, films, speeds and second peaks only from the finished runs. Prints Markdown: per statement, the numbers that
 support or contradict it and a verdict (holds / holds mostly / does not hold), so the
 document can be regenerated when the sweeps change.
 """
@@ -26,14 +27,36 @@ import mobility_map  # noqa: E402  (scripts/ is the script's directory)
 from mobility_map import number  # noqa: E402
 
 
-def load(root, name):
-    """The finished rows of a sweep, axis names without their section."""
+def load(root, name, scene):
+    """The points of a sweep that have f in the map (data/mobility_map.csv), axis names without
+    their section, f and the peak ΔPmax/ΔPc = 1/f from the map (which leaves out a late jump and
+    keeps a failed run's f after its peak had passed); the other columns from the sweep, and
+    only from finished runs (a failed run's film and speeds include its failing steps)."""
     path = os.path.join(root, "data", "sweeps", name, "sweep.csv")
     if not os.path.exists(path):
         return []
     with open(path, newline="") as fh:
         rows = [{k.split(".")[-1]: v for k, v in r.items()} for r in csv.DictReader(fh)]
-    return [r for r in rows if r["status"] == "done" and number(r.get("mobility_f")) is not None]
+    fixed = next(t[5] for t in mobility_map.TABLES if t[1] == name)
+    resolved = {}
+    map_path = os.path.join(root, "data", "mobility_map.csv")
+    if os.path.exists(map_path):
+        with open(map_path, newline="") as fh:
+            resolved = {mobility_map.key(m): number(m["f"]) for m in csv.DictReader(fh)
+                        if m["scene"] == scene and m["status"] == "ok"}
+    out = []
+    for r in rows:
+        for k, v in fixed.items():
+            r.setdefault(k, v)
+        f = resolved.get(mobility_map.key(r)) if resolved else number(r.get("mobility_f"))
+        if f is None or (not resolved and r["status"] != "done"):
+            continue
+        r["mobility_f"], r["dp_peak_ratio"] = repr(f), repr(1.0 / f)
+        if r["status"] != "done":
+            for col in ("h_min", "t_dp_peak2", "u_cg_max_over_v"):
+                r[col] = ""
+        out.append(r)
+    return out
 
 
 def groups(rows, vary, keys):
@@ -155,7 +178,7 @@ def capillary(rows):
 def map_table(root):
     """The map's f as one Markdown table per scene and law: a row per (ā, α, β), a column per
     Ca_s; ± the error estimate where there is one, `F` a failure, `S` a sealed throat, `·` not
-    run yet (data/mobility_map.csv)."""
+    run yet, `–` excluded by the sweep file (data/mobility_map.csv)."""
     path = os.path.join(root, "data", "mobility_map.csv")
     if not os.path.exists(path):
         return
@@ -184,9 +207,9 @@ def map_table(root):
                         mark = "*" if r["diagnosis"] else ""
                         cells.append(f"{float(r['f']):.4f}{e}{mark}")
                     else:
-                        cells.append("S" if r["status"] == "sealed" else "F")
+                        cells.append({"sealed": "S", "excluded": "–"}.get(r["status"], "F"))
                 print(f"| {fam[0]:g} | {fam[1]:g} | {fam[2]:g} | " + " | ".join(cells) + " |")
-    print("\n`*`: f of a run that failed after its peak had passed, or whose late jump of ΔP/ΔPc is left out (the rules in scripts/mobility_map.py; the map's `diagnosis`).")
+    print("\n`*`: f of a run that failed after its peak had passed, or whose late jump of ΔP/ΔPc is left out (the rules in scripts/mobility_map.py; the map's `diagnosis`). `–`: excluded by the sweep file (the capsule is wider than the channel).")
 
 
 def map_plots(root, out):
@@ -298,8 +321,9 @@ def main():
     a = ap.parse_args()
     if a.plots:
         map_plots(a.root, a.plots)
-    ch, ca = load(a.root, "table_5_1"), load(a.root, "table_5_3")
-    print(f"Finished points: channel {len(ch)}, capillary {len(ca)} (scripts/mobility_checks.py).")
+    ch, ca = load(a.root, "table_5_1", "constricted_channel"), load(a.root, "table_5_3", "constricted_capillary")
+    print(f"Points with f in the map: channel {len(ch)}, capillary {len(ca)} (scripts/mobility_checks.py; "
+          "f from the map, films, speeds and second peaks from the finished runs only).")
     channel(ch)
     capillary(ca)
     pairs_table(a.root)

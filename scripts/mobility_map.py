@@ -9,8 +9,12 @@ estimates empty):
     data/sweeps/table_5_1, data/sweeps/table_5_3    the map's points
     data/sweeps/errors_5_1, data/sweeps/errors_5_3  the same points one level finer
 
-Columns: scene, law, radius_ratio, preinflation, beta, ca_s, status (ok | sealed | failed | pending),
-f, f_error, dp_mean_passage_ratio, h_min_over_hs, diagnosis.
+Columns: scene, law, radius_ratio, preinflation, beta, ca_s, status (ok | sealed | failed | pending
+| excluded), f, f_error, dp_mean_passage_ratio, h_min_over_hs, diagnosis.
+
+The points the sweep file excludes (sweeps/table_5_1.toml: ā = 2.33 at β = 0.43, a capsule
+wider than the channel) are rows too, status `excluded`, with the geometric reason: the grid
+is the tables' whole product and nothing is silently missing.
 
 The error estimate. A point of a table at mesh size h and its finer rerun at h/r (r = 1.5 for
 the channel, 2 for the capillary; tolerance halved) give, with the order p of f observed in
@@ -32,10 +36,12 @@ from before the jump, with a note.
 """
 import argparse
 import csv
+import itertools
 import math
 import os
 import re
 import sys
+import tomllib
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HEADER = ["scene", "law", "radius_ratio", "preinflation", "beta", "ca_s", "status", "f", "f_error",
@@ -203,6 +209,38 @@ def relative_error(k, errors):
     return max(v for c, v in cands if c <= d + 1e-12)
 
 
+def excluded_rows(root, scene, table_name, fixed):
+    """The rows of the points sweeps/TABLE.toml's `exclude` leaves out, with the reason: the
+    capsule radius a = ā β Hs against the inlet half height Hs (a capsule at least as wide as
+    the channel does not fit; the case validation refuses it)."""
+    path = os.path.join(root, "sweeps", table_name + ".toml")
+    if not os.path.exists(path):
+        return []
+    sweep = tomllib.load(open(path, "rb"))
+    base = tomllib.load(open(os.path.normpath(os.path.join(os.path.dirname(path), sweep["base"])), "rb"))
+    half_height = sweep.get("overrides", {}).get("geometry.inlet_half_height", base["geometry"]["inlet_half_height"])
+    axes = sweep["axes"]
+    names = list(axes)
+    rows = []
+    for values in itertools.product(*(axes[n] for n in names)):
+        point = dict(zip(names, values))
+        if not any(all(point.get(k) == v for k, v in rule.items()) for rule in sweep.get("exclude", [])):
+            continue
+        short = {k.split(".")[-1]: v for k, v in point.items()}
+        law = short.get("law", fixed.get("law", sweep.get("overrides", {}).get("capsule.law", "")))
+        beta = float(short.get("beta", fixed.get("beta", 0)))
+        radius = short["radius_ratio"] * beta * half_height
+        rows.append({
+            "scene": scene, "law": law, "radius_ratio": short["radius_ratio"], "preinflation": short["preinflation"],
+            "beta": beta, "ca_s": short["ca_s"], "status": "excluded", "f": "", "f_error": "",
+            "dp_mean_passage_ratio": "", "h_min_over_hs": "",
+            "diagnosis": f"not run (excluded by sweeps/{table_name}.toml): the capsule radius a = ā β Hs = "
+                         f"{radius * 1e3:.3f} mm is not smaller than the inlet half height Hs = {half_height * 1e3:.3f} mm; "
+                         "the capsule does not fit the channel (capflow check refuses the case)",
+        })
+    return rows
+
+
 def map_rows(root):
     out = []
     for scene, table_name, error_name, ratio, order, fixed in TABLES:
@@ -223,7 +261,10 @@ def map_rows(root):
                 "h_min_over_hs": row.get("h_min_over_hs", "") if row.get("status") == "done" else "",
                 "diagnosis": diagnosis,
             })
-    return out
+        out.extend(excluded_rows(root, scene, table_name, fixed))
+    scenes = [t[0] for t in TABLES]
+    order = lambda r: (scenes.index(r["scene"]), r["law"], float(r["radius_ratio"]), float(r["preinflation"]), float(r["beta"]), float(r["ca_s"]))
+    return sorted(out, key=order)
 
 
 def main():
@@ -239,7 +280,7 @@ def main():
         w = csv.DictWriter(fh, fieldnames=HEADER, lineterminator="\n")
         w.writeheader()
         w.writerows(rows)
-    counts = {s: sum(r["status"] == s for r in rows) for s in ("ok", "sealed", "failed")}
+    counts = {s: sum(r["status"] == s for r in rows) for s in ("ok", "sealed", "failed", "pending", "excluded")}
     print(f"wrote {out}: {len(rows)} rows, {counts}")
 
 

@@ -59,6 +59,34 @@ fn timed(petsc: &Petsc, repeats: usize, mut f: impl FnMut() -> Result<()>) -> Re
     Ok(median(&mut t))
 }
 
+/// Median transient step from rest, with or without Jacobian reuse: `steps` steps of Δt = `dt`,
+/// the first left out (it assembles and factors in both modes).
+fn transient(petsc: &Petsc, case: &Case, dt: f64, steps: usize, reuse: bool) -> Result<Value> {
+    use mpi::traits::*;
+    let comm = petsc.world();
+    let mut s = run::setup(petsc, case)?;
+    s.solver.snes.problem_mut().jacobian.reuse = reuse;
+    s.solver.reset_to_rest()?;
+    let (mut t, mut its, mut jac) = (Vec::new(), Vec::new(), 0usize);
+    for _ in 0..steps {
+        comm.barrier();
+        let st = Instant::now();
+        let r = s.solver.step(dt)?;
+        comm.barrier();
+        t.push(st.elapsed().as_secs_f64());
+        its.push(r.newton_its as f64);
+        jac += r.jacobian_assemblies;
+    }
+    let mut rest = t[1.min(t.len())..].to_vec();
+    Ok(json!({
+        "reuse": reuse,
+        "median_step_s": median(&mut rest),
+        "mean_newton_its": its.iter().sum::<f64>() / its.len().max(1) as f64,
+        "jacobian_assemblies": jac,
+        "steps": steps,
+    }))
+}
+
 /// Bench one mesh on the current communicator.
 pub fn bench_mesh(petsc: &Petsc, nex: usize, ney: usize, dt: f64, steps: usize, repeats: usize) -> Result<Value> {
     let case = bench_case(nex, ney, dt, steps)?;
@@ -104,35 +132,7 @@ pub fn bench_mesh(petsc: &Petsc, nex: usize, ney: usize, dt: f64, steps: usize, 
     let solve_s = timed(petsc, repeats.max(5), || Ok(ksp.solve(&f, &mut sol)?))?;
     drop(ksp);
 
-    // transient steps, with and without reuse
-    let mut step_medians = Vec::new();
-    for reuse in [true, false] {
-        let mut s = run::setup(petsc, &case)?;
-        s.solver.snes.problem_mut().jacobian.reuse = reuse;
-        s.solver.reset_to_rest()?;
-        let mut t = Vec::new();
-        let mut its = Vec::new();
-        let mut jac = 0usize;
-        for _ in 0..steps {
-            use mpi::traits::*;
-            comm.barrier();
-            let st = Instant::now();
-            let r = s.solver.step(dt)?;
-            comm.barrier();
-            t.push(st.elapsed().as_secs_f64());
-            its.push(r.newton_its as f64);
-            jac += r.jacobian_assemblies;
-        }
-        // the first step assembles and factors in both modes: the median is over the rest
-        let mut rest = t[1.min(t.len())..].to_vec();
-        step_medians.push(json!({
-            "reuse": reuse,
-            "median_step_s": median(&mut rest),
-            "mean_newton_its": its.iter().sum::<f64>() / its.len().max(1) as f64,
-            "jacobian_assemblies": jac,
-            "steps": steps,
-        }));
-    }
+    let step_medians = [transient(petsc, &case, dt, steps, true)?, transient(petsc, &case, dt, steps, false)?];
     let with_reuse = step_medians[0]["median_step_s"].as_f64().unwrap_or(0.0);
     Ok(json!({
         "mesh": format!("{ney}x{nex}"),

@@ -77,8 +77,8 @@ pub struct TimeControl {
     /// The wall-time budget of the loop (`time.max_wall`, s); None = unlimited.
     pub max_wall: Option<f64>,
     /// The semi-implicit update's bound on adaptive Δt, in explicit-coupling estimates
-    /// (`numerics.semi_implicit_reach`); None = unbounded.
-    pub semi_implicit_reach: Option<f64>,
+    /// (`numerics.semi_implicit_reach`).
+    pub semi_implicit_reach: f64,
     /// `time.end_after_passage`: the x the capsule's rear passes to end the run (3L/4).
     pub passage_end_x: Option<f64>,
 }
@@ -296,7 +296,7 @@ pub fn run_transient(
         let limit = stiffness_limit(capsule.as_deref(), ctl);
         let explicit_limit = match capsule.as_deref() {
             Some(c) if !c.semi_implicit => limit,
-            Some(_) => ctl.semi_implicit_reach.map_or(f64::MAX, |k| k * limit),
+            Some(_) => ctl.semi_implicit_reach * limit,
             None => f64::MAX,
         };
         let (dt, t) = next_step(ctl, &clock, explicit_limit);

@@ -235,3 +235,30 @@ fn the_shipped_map_returns_its_own_nodes() {
     assert!(ok >= 150, "only {ok} ok rows in the shipped map");
     assert!(checked > 0);
 }
+
+/// The shipped map holds every point of Tables 5.1 and 5.3 (3 × 3 × 2 × 8 channel points and
+/// 2 × 3 × 7 × 2 capillary points), none pending, each with a known status and every one
+/// without f with its diagnosis; a query that needs an excluded node (ā = 2.33 at β = 0.43: the
+/// capsule is wider than the channel) exits 2 naming it.
+#[test]
+fn the_shipped_map_is_the_tables_whole_product() {
+    let path = root().join("data").join("mobility_map.csv");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (run scripts/mobility_map.py)", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.splitn(header.len(), ',').collect()).collect();
+    let count = |scene: &str| rows.iter().filter(|c| c[col("scene")] == scene).count();
+    assert_eq!(count("constricted_channel"), 3 * 3 * 2 * 8);
+    assert_eq!(count("constricted_capillary"), 2 * 3 * 7 * 2);
+    for c in &rows {
+        let status = c[col("status")];
+        assert!(["ok", "sealed", "failed", "excluded"].contains(&status), "status {status} in {c:?}");
+        assert!(status == "ok" || !c[col("diagnosis")].trim().is_empty(), "a {status} row without its diagnosis: {c:?}");
+    }
+    let args = ["mobility", "--scene", "channel", "--law", "hooke", "--radius-ratio", "2.33", "--preinflation", "0.05", "--beta", "0.43", "--ca-s", "0.06"];
+    let r = capflow(1, &args);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{err}");
+    assert!(err.contains("is excluded") && err.contains("does not fit the channel"), "{err}");
+}

@@ -160,9 +160,8 @@ pub struct Numerics {
     pub seal_film: f64,
     pub error_dt_floor: f64,
     /// `numerics.semi_implicit_reach`: the semi-implicit update's Δt bound in explicit-coupling
-    /// estimates (adaptive runs); None = unbounded (left out of summary.json).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub semi_implicit_reach: Option<f64>,
+    /// estimates (adaptive and error-controlled runs).
+    pub semi_implicit_reach: f64,
 }
 
 impl Default for Numerics {
@@ -181,7 +180,7 @@ impl Default for Numerics {
             seal_ratio: 3.0,
             seal_film: 0.5,
             error_dt_floor: 1.0 / 16.0,
-            semi_implicit_reach: None,
+            semi_implicit_reach: 16.0,
         }
     }
 }
@@ -639,10 +638,7 @@ fn validate_numerics(n: &schema::NumericsSection) -> Result<Numerics> {
         seal_ratio: real("seal_ratio", n.seal_ratio, d.seal_ratio, 1.0, 1e6)?,
         seal_film: real("seal_film", n.seal_film, d.seal_film, 0.0, 10.0)?,
         error_dt_floor: real("error_dt_floor", n.error_dt_floor, d.error_dt_floor, 0.0, 1.0)?,
-        semi_implicit_reach: match n.semi_implicit_reach {
-            None => None,
-            Some(k) => Some(real("semi_implicit_reach", Some(k), 0.0, 1.0 - 1e-12, 1e6)?),
-        },
+        semi_implicit_reach: real("semi_implicit_reach", n.semi_implicit_reach, d.semi_implicit_reach, 0.0, 1e6)?,
     })
 }
 
@@ -656,6 +652,13 @@ pub fn check_ranks(case: &Case, ranks: usize) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// The speed U of Ca_s = μ U / Gs: the mean speed V̄ in the channel and capillary, k a in the
+/// shear box (the shear capillary number μ k a / Gs; with Γ = μ k a / (E h) of section 5.1,
+/// Ca_s = 2 (1 + ν) Γ).
+fn capillary_speed(case: &Case, radius: f64) -> f64 {
+    if case.scene == Scene::ShearBox { case.speed * radius } else { case.speed }
 }
 
 /// Gs (N/m) from exactly one of `capsule.ca_s`, `capsule.gamma` (shear box),
@@ -678,7 +681,7 @@ fn validate_stiffness(case: &Case, c: &schema::CapsuleSection, radius: f64, pois
         if v == 0.0 {
             return input("capsule.ca_s: undefined without flow (mean speed 0); give capsule.shear_modulus");
         }
-        Ok(if ca.is_infinite() { 0.0 } else { mu * case.speed / ca })
+        Ok(if ca.is_infinite() { 0.0 } else { mu * capillary_speed(case, radius) / ca })
     } else if let Some(gamma) = c.gamma {
         if !shear {
             return input("capsule.gamma: only the shear_box scene takes Γ; use capsule.ca_s");
@@ -743,6 +746,31 @@ fn validate_center(case: &Case, c: &schema::CapsuleSection, radius: f64) -> Resu
     Ok(center)
 }
 
+/// `capsule.law`: hooke (the default), skalak or neo_hookean.
+fn validate_law(name: Option<&str>) -> Result<Law> {
+    match name.unwrap_or("hooke") {
+        "hooke" => Ok(Law::Hooke),
+        "skalak" => Ok(Law::Skalak),
+        "neo_hookean" => Ok(Law::NeoHookean),
+        other => input(format!("capsule.law = {other:?}: allowed are \"hooke\", \"skalak\", \"neo_hookean\"")),
+    }
+}
+
+/// `capsule.wall_contact`: the wall repulsion's range in radial elements, 0 (off, the default)
+/// to 1; channel and capillary scenes only.
+fn validate_wall_contact(value: Option<f64>, shear: bool) -> Result<f64> {
+    match value {
+        None => Ok(0.0),
+        Some(v) if shear && v != 0.0 => input(format!(
+            "capsule.wall_contact = {v}: the wall repulsion is for the channel and capillary scenes, not shear_box (allowed: 0)"
+        )),
+        Some(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        Some(v) => input(format!(
+            "capsule.wall_contact = {v}: the range of the wall repulsion as a fraction of the radial element size; allowed 0 (off) ..= 1"
+        )),
+    }
+}
+
 fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsuleParams> {
     let shear = case.scene == Scene::ShearBox;
     let radius = if shear {
@@ -764,42 +792,20 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
     if !(preinflation.is_finite() && (0.0..1.0).contains(&preinflation)) {
         return input(format!("capsule.preinflation = {preinflation}: must lie in [0, 1)"));
     }
-    let law = match c.law.as_deref().unwrap_or("hooke") {
-        "hooke" => Law::Hooke,
-        "skalak" => Law::Skalak,
-        "neo_hookean" => Law::NeoHookean,
-        other => {
-            return input(format!(
-                "capsule.law = {other:?}: allowed are \"hooke\", \"skalak\", \"neo_hookean\""
-            ))
-        }
-    };
+    let law = validate_law(c.law.as_deref())?;
     let poisson = c.poisson.unwrap_or(0.5 - 1e-3);
     if !(poisson.is_finite() && (0.0..0.5).contains(&poisson)) {
         return input(format!("capsule.poisson = {poisson}: must lie in [0, 0.5)"));
     }
     let thickness = positive("capsule.thickness", c.thickness.unwrap_or(1e-5))?;
     let shear_modulus = validate_stiffness(case, c, radius, poisson)?;
-    let ca_s = if shear_modulus == 0.0 { f64::INFINITY } else { case.viscosity * case.speed / shear_modulus };
+    let ca_s = if shear_modulus == 0.0 { f64::INFINITY } else { case.viscosity * capillary_speed(case, radius) / shear_modulus };
     let points = match c.points {
         None => None,
         Some(n) if (16..=100_000).contains(&n) => Some(n as usize),
         Some(n) => return input(format!("capsule.points = {n}: too few or too many; allowed 16..=100000")),
     };
-    let wall_contact = match c.wall_contact {
-        None => 0.0,
-        Some(v) if shear && v != 0.0 => {
-            return input(format!(
-                "capsule.wall_contact = {v}: the wall repulsion is for the channel and capillary scenes, not shear_box (allowed: 0)"
-            ))
-        }
-        Some(v) if (0.0..=1.0).contains(&v) => v,
-        Some(v) => {
-            return input(format!(
-                "capsule.wall_contact = {v}: the range of the wall repulsion as a fraction of the radial element size; allowed 0 (off) ..= 1"
-            ))
-        }
-    };
+    let wall_contact = validate_wall_contact(c.wall_contact, shear)?;
     let bending = match c.bending {
         None => 0.0,
         Some(v) if (0.0..=1.0).contains(&v) => v,
@@ -937,5 +943,21 @@ re = 1.0
             assert_eq!(e.exit_code(), 2);
             assert!(e.to_string().contains(key), "{set}: {e}");
         }
+    }
+
+    /// The shear box's Ca_s is the shear capillary number μ k a / Gs: dimensionless, Ca_s =
+    /// 2 (1 + ν) Γ gives the Gs of Γ, and the case reports the Ca_s it was given.
+    #[test]
+    fn shear_box_capillary_number_is_mu_k_a_over_gs() {
+        let box_case = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/cases/shear_flow_coarse.toml")).unwrap();
+        let by_gamma = from_str(&box_case, "t", &[]).unwrap();
+        let (gamma, nu) = (0.0125, 0.0);
+        let sets = ["capsule.gamma=none".to_string(), format!("capsule.ca_s={}", 2.0 * (1.0 + nu) * gamma)];
+        let by_ca = from_str(&box_case, "t", &sets).unwrap();
+        let (g, c) = (by_gamma.capsule.as_ref().unwrap(), by_ca.capsule.as_ref().unwrap());
+        assert!((c.shear_modulus / g.shear_modulus - 1.0).abs() < 1e-12, "{} against {}", c.shear_modulus, g.shear_modulus);
+        assert!((g.ca_s - 0.025).abs() < 1e-12 && (c.ca_s - 0.025).abs() < 1e-12, "{} {}", g.ca_s, c.ca_s);
+        let mu_k_a = by_ca.viscosity * by_ca.speed * c.radius;
+        assert!((mu_k_a / c.shear_modulus - 0.025).abs() < 1e-12);
     }
 }

@@ -34,6 +34,8 @@ pub struct FlowSolver {
     pub snes: Snes<FluidProblem>,
     /// Current state u_k (velocity and pressure).
     pub x: Vector,
+    /// Linear solves (KSP iterations) over the run: back-solves with the default MUMPS LU.
+    pub linear_solves: usize,
     x_prev: Vector,
     work: Vector,
     dt_prev: Option<f64>,
@@ -138,7 +140,7 @@ impl FlowSolver {
         let atol = if petsc.has_option("-snes_atol") { None } else { Some((atol_steady, atol_step)) };
         let x_prev = x.duplicate()?;
         let work = x.duplicate()?;
-        Ok(FlowSolver { snes, x, x_prev, work, dt_prev: None, reference_norm, refresh_after: opts.refresh_after, atol })
+        Ok(FlowSolver { snes, x, linear_solves: 0, x_prev, work, dt_prev: None, reference_norm, refresh_after: opts.refresh_after, atol })
     }
 
     pub fn problem(&self) -> &FluidProblem {
@@ -150,6 +152,7 @@ impl FlowSolver {
         let before = self.snes.problem().stats.jacobians;
         self.snes.problem_mut().jacobian.calls_since_refresh = 0;
         let rep = self.snes.solve(&mut self.x)?;
+        self.linear_solves += rep.linear_iterations.max(0) as usize;
         let step = StepReport {
             newton_its: rep.iterations,
             ksp_its: rep.linear_iterations,

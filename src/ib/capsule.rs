@@ -182,7 +182,7 @@ impl CapsuleStage {
     /// such a point (correcting only after the remeshing made the Skalak Ca_s = 0.02 capsule of
     /// the thesis-mesh capillary fail at t = 0.8355 s that way); the second shift is the area
     /// the remeshing changed, orders of magnitude smaller. `g_old` = G(X_k), the forces the
-    /// fluid step used.
+    /// fluid step used. A last pass cuts what the second correction carried across the axis.
     pub fn after_fluid_step(
         &mut self,
         comm: &SimpleCommunicator,
@@ -201,8 +201,12 @@ impl CapsuleStage {
         let displacement = self.displacement(mesh, &before, locs);
         let mut volume_shift = self.correct();
         let remesh = self.remesh(mesh, locator);
-        let folds = self.repair_folds()?;
+        let mut folds = self.repair_folds()?;
         volume_shift += self.correct();
+        // that second shift, too, can carry a point nanometres from a pole across the axis,
+        // where the next step would find it outside the fluid (the stiff capillary points of
+        // Table 5.3 failed so, past the throat)
+        folds += self.repair_axis()?;
         Ok(MembraneReport { volume_shift, remesh, folds, displacement })
     }
 
@@ -291,12 +295,7 @@ impl CapsuleStage {
     /// Folds across the symmetry axis first ([`repair_axis_folds`]: a point next to a pole
     /// pushed across it), then those within the membrane.
     pub fn repair_folds(&mut self) -> Result<usize> {
-        let axis = repair_axis_folds(&mut self.membrane, self.numerics.max_fold).map_err(|u| {
-            Error::Solve(format!(
-                "membrane point {} at ({:.6e}, {:.6e}) m crossed the symmetry axis farther than numerics.max_fold = {} points from a pole",
-                u.j, u.at[0], u.at[1], self.numerics.max_fold
-            ))
-        })?;
+        let axis = self.repair_axis()?;
         let inner = repair_folds(&mut self.membrane, self.numerics.max_fold, first_crossing).map_err(|u| {
             Error::Solve(format!(
                 "the membrane crosses itself: segments {} and {} near ({:.6e}, {:.6e}) m",
@@ -304,6 +303,17 @@ impl CapsuleStage {
             ))
         })?;
         Ok(axis + inner)
+    }
+
+    /// Cut the folds across the symmetry axis ([`repair_axis_folds`]); one farther than
+    /// `numerics.max_fold` points from a pole is a solver failure.
+    fn repair_axis(&mut self) -> Result<usize> {
+        repair_axis_folds(&mut self.membrane, self.numerics.max_fold).map_err(|u| {
+            Error::Solve(format!(
+                "membrane point {} at ({:.6e}, {:.6e}) m crossed the symmetry axis farther than numerics.max_fold = {} points from a pole",
+                u.j, u.at[0], u.at[1], self.numerics.max_fold
+            ))
+        })
     }
 
     /// Normal shift restoring the enclosed area/volume, uniform, or (`numerics.contact_fade`)

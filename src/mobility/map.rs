@@ -32,6 +32,8 @@ pub enum Status {
     Failed,
     /// The sweep has not run the point yet (it resumes); f is not known.
     Pending,
+    /// The sweep file excludes the point (e.g. a capsule wider than the channel); never run.
+    Excluded,
 }
 
 impl Status {
@@ -42,6 +44,7 @@ impl Status {
             Status::Sealed => "sealed",
             Status::Failed => "failed",
             Status::Pending => "pending",
+            Status::Excluded => "excluded",
         }
     }
 }
@@ -248,14 +251,15 @@ impl Cell<'_> {
         }
     }
 
-    /// `ok`, `sealed`, `failed` or `pending`.
+    /// `ok`, `sealed`, `failed`, `pending` or `excluded`.
     fn status(&self) -> Result<Status> {
         match self.text {
             "ok" => Ok(Status::Ok),
             "sealed" => Ok(Status::Sealed),
             "failed" => Ok(Status::Failed),
             "pending" => Ok(Status::Pending),
-            _ => Err(self.bad("is not one of ok, sealed, failed, pending")),
+            "excluded" => Ok(Status::Excluded),
+            _ => Err(self.bad("is not one of ok, sealed, failed, pending, excluded")),
         }
     }
 }
@@ -284,6 +288,16 @@ mod tests {
         assert_eq!(m.rows[1].diagnosis, "film closed");
         assert_eq!(m.rows[1].line, 3);
         assert_eq!(m.pairs_text(), "constricted_channel/hooke");
+    }
+
+    #[test]
+    fn every_status_name_reads_back() {
+        for status in [Status::Ok, Status::Sealed, Status::Failed, Status::Pending, Status::Excluded] {
+            let f = if status == Status::Ok { "0.7" } else { "" };
+            let row = format!("constricted_channel,hooke,2.33,0.05,0.43,0.1,{},{f},,,,why", status.name());
+            assert_eq!(parse(&format!("{HEAD}\n{row}\n"), "m.csv").unwrap().rows[0].status, status);
+        }
+        assert!(err(&format!("{HEAD}\nconstricted_channel,hooke,1.63,0.05,0.3,0.1,skipped,,,,,\n")).contains("excluded"));
     }
 
     #[test]

@@ -258,6 +258,9 @@ pub struct Summary {
     pub jacobian_assemblies: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub residual_assemblies: Option<usize>,
+    /// Linear solves over the run (KSP iterations; back-solves with MUMPS LU).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub linear_solves: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub setup_s: Option<f64>,
     /// Per-step cost by phase (s).

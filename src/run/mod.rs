@@ -209,12 +209,13 @@ fn summarise(petsc: &Petsc, out: &Path, s: &Setup, summary: &mut Summary, t_run:
     let st = &s.solver.problem().stats;
     summary.jacobian_assemblies = Some(st.jacobians);
     summary.residual_assemblies = Some(st.residuals);
+    summary.linear_solves = Some(s.solver.linear_solves);
     summary.setup_s = Some(s.setup_s);
     summary.wall_s = t_run.elapsed().as_secs_f64();
     if petsc.rank() == 0 {
         println!(
-            "assemblies: {} Jacobian ({:.2} s), {} residual ({:.2} s)",
-            st.jacobians, st.jacobian_s, st.residuals, st.residual_s
+            "assemblies: {} Jacobian ({:.2} s), {} residual ({:.2} s); {} linear solves",
+            st.jacobians, st.jacobian_s, st.residuals, st.residual_s, s.solver.linear_solves
         );
         summary.write(&out.join("summary.json"))?;
         println!("output in {}", out.display());
