@@ -112,6 +112,18 @@ def fit_exponent(rows, col, scale_col):
     return slopes
 
 
+def film_exponent(rows, title):
+    """The film's power law fitted per family over all finished points and over Ca_s ≥ 0.02
+    (the range of the thesis's runs)."""
+    parts = []
+    for label, sel in (("Ca_s 0.005-1", rows), ("Ca_s ≥ 0.02", [r for r in rows if number(r["ca_s"]) >= 0.02])):
+        slopes = sorted(fit_exponent(sel, "h_min", "inlet_half_height"))
+        if slopes:
+            parts.append(f"{label}: median {slopes[len(slopes) // 2]:.3f} over {len(slopes)} families, range [{slopes[0]:.3f}, {slopes[-1]:.3f}]")
+    if parts:
+        print(f"- **{title}**: fitted exponents, " + "; ".join(parts) + ".")
+
+
 def stiffness_and_size(rows, keys):
     """The two statements both scenes share: f falls as Ca_s falls, larger ā gives lower f."""
     k, n = monotone_in(rows, "ca_s", keys, "mobility_f", True)
@@ -130,9 +142,7 @@ def channel(rows):
     k, n = monotone_in(rows, "preinflation", keys, "dp_peak_ratio", True)
     line("the peak ΔPmax/ΔPc rises with α (fig. 5.17)", k, n, "")
     similar(rows)
-    slopes = fit_exponent(rows, "h_min", "inlet_half_height")
-    if slopes:
-        print(f"- **h_min/H_s ∝ Ca_s^0.33**: fitted exponents over {len(slopes)} families: median {sorted(slopes)[len(slopes) // 2]:.3f}, range [{min(slopes):.3f}, {max(slopes):.3f}].")
+    film_exponent(rows, "h_min/H_s ∝ Ca_s^0.33")
 
 
 def similar(rows):
@@ -160,9 +170,7 @@ def capillary(rows):
         by[(r["radius_ratio"], r["preinflation"], r["ca_s"])][r["law"]] = number(r["mobility_f"])
     pairs = [v["skalak"] < v["hooke"] for v in by.values() if "skalak" in v and "hooke" in v]
     line("Skalak blocks more than Hooke at equal Ca_s (f_Skalak < f_Hooke)", *share(pairs), "")
-    slopes = fit_exponent(rows, "h_min", "inlet_half_height")
-    if slopes:
-        print(f"- **h_min/R_s ∝ Ca_s^0.60**: fitted exponents over {len(slopes)} families: median {sorted(slopes)[len(slopes) // 2]:.3f}, range [{min(slopes):.3f}, {max(slopes):.3f}].")
+    film_exponent(rows, "h_min/R_s ∝ Ca_s^0.60")
     k, n = monotone_in([r for r in rows if number(r.get("t_dp_peak2"))], "ca_s", keys, "t_dp_peak2", True)
     line("the second peak comes later as Ca_s grows", k, n, "Only points with a second peak (sweep.csv `t_dp_peak2`).")
     hooke = [r for r in rows if r["law"] == "hooke"]
@@ -209,7 +217,7 @@ def map_table(root):
                     else:
                         cells.append({"sealed": "S", "excluded": "–"}.get(r["status"], "F"))
                 print(f"| {fam[0]:g} | {fam[1]:g} | {fam[2]:g} | " + " | ".join(cells) + " |")
-    print("\n`*`: f of a run that failed after its peak had passed, or whose late jump of ΔP/ΔPc is left out (the rules in scripts/mobility_map.py; the map's `diagnosis`). `–`: excluded by the sweep file (the capsule is wider than the channel).")
+    print("\n`*`: f of a run that failed after its peak had passed, or whose late jump or bursts of ΔP/ΔPc are left out (the rules in scripts/mobility_map.py; the map's `diagnosis`). `–`: excluded by the sweep file (the capsule is wider than the channel).")
 
 
 def map_plots(root, out):

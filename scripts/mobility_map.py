@@ -32,7 +32,10 @@ step or below 1/2, or before the failure) when ΔP/ΔPc at that cut is at least 
 failure stays in the map as `failed` or `sealed` with its reason, without f; points not run yet
 are `pending`. A finished point whose largest ΔP/ΔPc is such a jump after its peak had passed
 (the coarse capillary's re-expanding capsule meeting the diverging wall near t_end) takes f
-from before the jump, with a note.
+from before the jump, with a note; so does one whose largest ΔP/ΔPc lies in a burst of such
+jumps or of changes faster than RATE a second (a stiff membrane at its stability limit: ΔP
+swings between −10 and 10 ΔPc within a millisecond), taking f over the steps outside the bursts
+(MARGIN steps either side of such a change).
 """
 import argparse
 import csv
@@ -51,6 +54,9 @@ AXES = ["radius_ratio", "preinflation", "beta", "ca_s", "law"]
 MARGIN = 20
 FALL = 0.1
 JUMP = 0.1
+# ... or by faster than RATE per second: the capsule changes ΔP/ΔPc by ~10 a second at most
+# (a stiff capsule entering the throat); a burst changes it by 1e3-1e4 a second
+RATE = 1000.0
 # (scene, table sweep, error sweep, refinement ratio r of the error sweep, order p of f in the
 # scene's resolution study (docs/performance.md), the fixed values)
 TABLES = [
@@ -108,6 +114,23 @@ def confirmed_seal(row, sweep_dir):
     return smooth and film is not None and float(film.group(1)) >= 0.0
 
 
+def failure_kind(reason):
+    """A short diagnosis before a failure's own message: where the membrane left the fluid
+    (across the symmetry axis, y < 0 in the half domain, or through the wall), a crossing, a
+    diverged Newton solve or a spent budget."""
+    at = re.search(r"at \((-?[0-9.e+-]+); (-?[0-9.e+-]+)\) m (left the fluid|crossed the symmetry)", reason)
+    if at:
+        x, y = float(at.group(1)), float(at.group(2))
+        where = "across the symmetry axis" if y < 0.0 else "through the wall"
+        return f"the membrane left the fluid {where} at x = {x * 1e3:.2f} mm: "
+    for key, kind in (("crosses itself", "the membrane crossed itself: "), ("Newton did not converge", "the fluid solve diverged: "),
+                      ("budget exhausted", "a budget was spent: "),
+                      ("element sizes in one step", "a membrane point jumped at the smallest Δt (the membrane forces blew up): ")):
+        if key in reason:
+            return kind
+    return ""
+
+
 def status(row, sweep_dir):
     """ok, sealed, failed or pending, and the diagnosis (empty for ok)."""
     f = number(row.get("mobility_f"))
@@ -117,7 +140,7 @@ def status(row, sweep_dir):
         return "pending", "not run yet (the sweep resumes it)"
     reason = clean(row.get("reason") or row.get("status") or "not run")
     if not reason.startswith("sealed throat"):
-        return "failed", reason
+        return "failed", failure_kind(reason) + reason
     if confirmed_seal(row, sweep_dir):
         return "sealed", reason
     return "failed", "a blow-up; not a seal (ΔP/ΔPc jumped or the membrane went through the wall): " + reason
@@ -162,6 +185,30 @@ def late_jump(row, sweep_dir, f):
     return 1.0 / peak, f"a jump of ΔP/ΔPc at t = {t_jump:.4g} s after the peak {peak:.4g} at t = {t_peak:.4g} s is left out (f with it {f:.4g})"
 
 
+def bursts_left_out(row, sweep_dir, f):
+    """A finished run whose largest ΔP/ΔPc lies in a burst (steps within MARGIN of a change by
+    more than JUMP in one step or faster than RATE per second: a stiff membrane near its
+    stability limit, Δt cut to 1e-5 s, ΔP swinging between −10 and 10 ΔPc within a
+    millisecond): (f over the other steps, note); None where the largest value is outside every
+    burst."""
+    ratios = series_ratios(row, sweep_dir)
+    change = lambda k: abs(ratios[k][1] - ratios[k - 1][1])
+    jumps = [k for k in range(1, len(ratios))
+             if change(k) > JUMP or change(k) > RATE * max(ratios[k][0] - ratios[k - 1][0], 1e-300)]
+    if not jumps:
+        return None
+    burst = set()
+    for k in jumps:
+        burst.update(range(max(0, k - MARGIN), min(len(ratios), k + MARGIN + 1)))
+    calm = [ratios[k][1] for k in range(len(ratios)) if k not in burst]
+    if not calm or 1.0 / max(calm) <= f * (1.0 + 1e-12):
+        return None
+    t0, t1 = ratios[min(burst)][0], ratios[max(burst)][0]
+    top = max(ratios[k][1] for k in burst)
+    return 1.0 / max(calm), clean(f"bursts of ΔP/ΔPc (changes of more than {JUMP} a step or {RATE:g} a second) between t = {t0:.4g} and {t1:.4g} s "
+                                   f"up to {top:.4g} are left out (f with them {f:.4g})")
+
+
 def resolved(row, sweep_dir):
     """(status, f, passage mean, diagnosis) of a sweep row with the rules of the module doc."""
     st, diagnosis = status(row, sweep_dir)
@@ -171,7 +218,7 @@ def resolved(row, sweep_dir):
     if partial:
         st, (f, diagnosis) = "ok", partial
     elif st == "ok":
-        jump = late_jump(row, sweep_dir, f)
+        jump = late_jump(row, sweep_dir, f) or bursts_left_out(row, sweep_dir, f)
         if jump:
             (f, diagnosis), mean = jump, ""
     return st, f, mean, diagnosis

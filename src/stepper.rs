@@ -79,6 +79,9 @@ pub struct TimeControl {
     /// The semi-implicit update's bound on adaptive Δt, in explicit-coupling estimates
     /// (`numerics.semi_implicit_reach`).
     pub semi_implicit_reach: f64,
+    /// An adaptive step in which a membrane point moved farther than this many element sizes
+    /// is retried at half the Δt (`numerics.reject_displacement`).
+    pub reject_displacement: f64,
     /// `time.end_after_passage`: the x the capsule's rear passes to end the run (3L/4).
     pub passage_end_x: Option<f64>,
 }
@@ -241,6 +244,20 @@ fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case:
     }
 }
 
+/// An adaptive run's step in which a membrane point jumped farther than
+/// `numerics.reject_displacement` element sizes is a failed attempt: the interpolation of the
+/// immersed boundary (eqs. 3-21, 3-22) assumes the points move within their elements' reach.
+fn reject_jump<T>(ctl: &TimeControl, step: (StepReport, MembraneReport, T)) -> Result<(StepReport, MembraneReport, T)> {
+    let moved = step.1.displacement;
+    if ctl.adaptive && moved > ctl.reject_displacement {
+        return Err(Error::Solve(format!(
+            "a membrane point moved {moved:.2} element sizes in one step (numerics.reject_displacement = {})",
+            ctl.reject_displacement
+        )));
+    }
+    Ok(step)
+}
+
 /// What a run has spent of `time.max_steps` and `time.max_wall`.
 struct Budget {
     attempts: usize,
@@ -306,7 +323,8 @@ pub fn run_transient(
             other => other,
         };
         let backup = if ctl.adaptive { capsule.as_deref().map(|c| c.membrane.clone()) } else { None };
-        let (rep, membrane, field) = match advance(comm, mesh, &locator, solver, capsule.as_deref_mut(), dt, ctl.viscosity, times) {
+        let attempt = advance(comm, mesh, &locator, solver, capsule.as_deref_mut(), dt, ctl.viscosity, times);
+        let (rep, membrane, field) = match attempt.and_then(|v| reject_jump(ctl, v)) {
             Ok(v) => v,
             Err(Error::Solve(m)) if ctl.adaptive && dt * 0.5 >= ctl.dt_min => {
                 if let (Some(c), Some(b)) = (capsule.as_deref_mut(), backup) {

@@ -253,6 +253,8 @@ fn check_agrees_with_run() {
     expect_exit(1, &["check", &case(CHANNEL), "--set", "mesh.nex=2", "--ranks", "3"], 2, "mesh.nex = 2: fewer element columns than MPI ranks (3)");
     expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "numerics.split_fraction=0"], 2, "numerics.split_fraction = 0: allowed (0, 4]");
     expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "numerics.max_fold=1"], 2, "numerics.max_fold = 1: allowed integers 2 to 64");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "numerics.semi_implicit_reach=0"], 2, "numerics.semi_implicit_reach = 0: allowed (0, 1000000]");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "numerics.reject_displacement=-1"], 2, "numerics.reject_displacement = -1: allowed (0, 1000000]");
     expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "numerics.regrow_afterr=3"], 2, "regrow_afterr");
 }
 

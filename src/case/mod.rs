@@ -162,6 +162,9 @@ pub struct Numerics {
     /// `numerics.semi_implicit_reach`: the semi-implicit update's Δt bound in explicit-coupling
     /// estimates (adaptive and error-controlled runs).
     pub semi_implicit_reach: f64,
+    /// `numerics.reject_displacement`: an adaptive run retries a step in which a membrane point
+    /// moved farther than this many element sizes.
+    pub reject_displacement: f64,
 }
 
 impl Default for Numerics {
@@ -181,6 +184,7 @@ impl Default for Numerics {
             seal_film: 0.5,
             error_dt_floor: 1.0 / 16.0,
             semi_implicit_reach: 16.0,
+            reject_displacement: 2.0,
         }
     }
 }
@@ -639,6 +643,7 @@ fn validate_numerics(n: &schema::NumericsSection) -> Result<Numerics> {
         seal_film: real("seal_film", n.seal_film, d.seal_film, 0.0, 10.0)?,
         error_dt_floor: real("error_dt_floor", n.error_dt_floor, d.error_dt_floor, 0.0, 1.0)?,
         semi_implicit_reach: real("semi_implicit_reach", n.semi_implicit_reach, d.semi_implicit_reach, 0.0, 1e6)?,
+        reject_displacement: real("reject_displacement", n.reject_displacement, d.reject_displacement, 0.0, 1e6)?,
     })
 }
 

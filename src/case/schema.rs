@@ -260,4 +260,5 @@ pub struct NumericsSection {
     /// explicit-coupling estimate (default: none, no bound).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub semi_implicit_reach: Option<f64>,
+    pub reject_displacement: Option<f64>,
 }

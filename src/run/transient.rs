@@ -32,6 +32,7 @@ fn time_control(case: &Case) -> TimeControl {
         max_steps: case.max_steps,
         max_wall: case.max_wall,
         semi_implicit_reach: case.numerics.semi_implicit_reach,
+        reject_displacement: case.numerics.reject_displacement,
         passage_end_x: (case.end_after_passage && case.scene != Scene::ShearBox).then_some(0.75 * case.length),
     }
 }
