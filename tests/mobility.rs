@@ -201,19 +201,25 @@ fn a_bad_map_exits_2_naming_line_and_column() {
     assert!(code == 2 && err.contains("--map"), "{err}");
 }
 
+/// The shipped map's header and rows (the last column, the diagnosis, may hold commas).
+fn shipped_map() -> (Vec<String>, Vec<Vec<String>>) {
+    let path = root().join("data").join("mobility_map.csv");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (run scripts/mobility_map.py)", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(str::to_string).collect();
+    let rows = lines.map(|l| l.splitn(header.len(), ',').map(str::to_string).collect()).collect();
+    (header, rows)
+}
+
 /// The shipped map (`data/mobility_map.csv`, built by scripts/mobility_map.py from the sweeps
 /// of Tables 5.1 and 5.3): `capflow mobility` without `--map` returns every ok node's f to
 /// 1e-12, and at least 150 of its rows are ok.
 #[test]
 fn the_shipped_map_returns_its_own_nodes() {
-    let path = root().join("data").join("mobility_map.csv");
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (run scripts/mobility_map.py)", path.display()));
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let (header, rows) = shipped_map();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"));
     let (mut ok, mut checked) = (0, 0);
-    for (k, line) in lines.enumerate() {
-        let c: Vec<&str> = line.split(',').collect();
+    for (k, c) in rows.iter().enumerate() {
         if c[col("status")] != "ok" {
             continue;
         }
@@ -222,8 +228,8 @@ fn the_shipped_map_returns_its_own_nodes() {
         if k % 3 != 0 {
             continue;
         }
-        let scene = c[col("scene")];
-        let args = ["mobility", "--scene", scene, "--law", c[col("law")], "--radius-ratio", c[col("radius_ratio")], "--preinflation", c[col("preinflation")], "--beta", c[col("beta")], "--ca-s", c[col("ca_s")], "--json"];
+        let at = |name: &str| c[col(name)].as_str();
+        let args = ["mobility", "--scene", at("scene"), "--law", at("law"), "--radius-ratio", at("radius_ratio"), "--preinflation", at("preinflation"), "--beta", at("beta"), "--ca-s", at("ca_s"), "--json"];
         let r = capflow(1, &args);
         assert_eq!(r.status.code(), Some(0), "{args:?}: {}", String::from_utf8_lossy(&r.stderr));
         let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
@@ -242,17 +248,13 @@ fn the_shipped_map_returns_its_own_nodes() {
 /// capsule is wider than the channel) exits 2 naming it.
 #[test]
 fn the_shipped_map_is_the_tables_whole_product() {
-    let path = root().join("data").join("mobility_map.csv");
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (run scripts/mobility_map.py)", path.display()));
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
-    let rows: Vec<Vec<&str>> = lines.map(|l| l.splitn(header.len(), ',').collect()).collect();
+    let (header, rows) = shipped_map();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"));
     let count = |scene: &str| rows.iter().filter(|c| c[col("scene")] == scene).count();
     assert_eq!(count("constricted_channel"), 3 * 3 * 2 * 8);
     assert_eq!(count("constricted_capillary"), 2 * 3 * 7 * 2);
     for c in &rows {
-        let status = c[col("status")];
+        let status = c[col("status")].as_str();
         assert!(["ok", "sealed", "failed", "excluded"].contains(&status), "status {status} in {c:?}");
         assert!(status == "ok" || !c[col("diagnosis")].trim().is_empty(), "a {status} row without its diagnosis: {c:?}");
     }
