@@ -159,13 +159,18 @@ fn semi_implicit_membrane_update_converges_at_first_order() {
     assert!((1.5..2.6).contains(&ratio), "ratio {ratio}: not first order");
 }
 
-/// A very stiff capsule (Ca_s = 0.001, coarse channel, adaptive Δt from 1e-3 s): the linearly
-/// implicit update (one Newton iteration) fails within the first steps, Newton iterations on
-/// the implicit membrane equation (`time.membrane_iterations = 5`) carry it to t = 0.3 s with
-/// Δt ≥ 2.5e-4 s, 20× the explicit-coupling estimate (1.27e-5 s), the area kept to 1e-9.
+/// A very stiff capsule (Ca_s = 0.001, coarse channel, adaptive Δt from 1e-3 s) with Δt not
+/// bounded by the explicit-coupling estimate (`numerics.semi_implicit_reach = 1e6`; the default
+/// 16 holds Δt at 2e-4 s, where one iteration suffices): the linearly implicit update (one
+/// Newton iteration) fails within the first steps, Newton iterations on the implicit membrane
+/// equation (`time.membrane_iterations = 5`) carry it to t = 0.3 s with Δt ≥ 2.5e-4 s, 20× the
+/// explicit-coupling estimate (1.27e-5 s), the area kept to 1e-9.
 #[test]
 fn newton_iterated_membrane_update_carries_a_very_stiff_capsule() {
-    let base = ["--set", "capsule.ca_s=0.001", "--set", "time.t_end=0.3", "--set", "time.adaptive=true", "--set", "time.membrane_update=\"semi-implicit\""];
+    let base = [
+        "--set", "capsule.ca_s=0.001", "--set", "time.t_end=0.3", "--set", "time.adaptive=true",
+        "--set", "time.membrane_update=\"semi-implicit\"", "--set", "numerics.semi_implicit_reach=1e6",
+    ];
     let out = out_dir("very_stiff_it1");
     let o = out.display().to_string();
     let c = case("constricted_channel_coarse.toml");
