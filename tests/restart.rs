@@ -64,9 +64,9 @@ fn restart(ranks: usize, dir: &Path) {
     run_ok(ranks, &["run", "--restart", &d]);
 }
 
-const TIMING: [&str; 9] = [
+const TIMING: [&str; 10] = [
     "wall_s", "setup_s", "fluid_s_per_step", "coupling_s_per_step", "membrane_s_per_step", "output_s_per_step",
-    "jacobian_assemblies", "residual_assemblies", "ranks",
+    "jacobian_assemblies", "residual_assemblies", "linear_solves", "ranks",
 ];
 
 /// Series and summary agree to `tol` relative to each column's (or key's) magnitude; the
