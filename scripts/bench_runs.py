@@ -25,9 +25,8 @@ SETS = ["time.tolerance=1e-3", 'time.membrane_update="semi-implicit"']
 
 
 def back_solves(bench_json):
-    rows = json.load(open(bench_json))
-    rows = rows if isinstance(rows, list) else rows.get("results", [])
-    return {r["mesh"]: r["back_solve_s"] for r in rows}
+    """{mesh: back-solve seconds} of `capflow bench --json` (a list, one object per mesh)."""
+    return {r["mesh"]: r["back_solve_s"] for r in json.load(open(bench_json))}
 
 
 def run(binary, case, out):

@@ -40,6 +40,7 @@ swings between −10 and 10 ΔPc within a millisecond), taking f over the steps 
 import argparse
 import csv
 import itertools
+import json
 import math
 import os
 import re
@@ -146,13 +147,23 @@ def status(row, sweep_dir):
     return "failed", "a blow-up; not a seal (ΔP/ΔPc jumped or the membrane went through the wall): " + reason
 
 
+def jumps(ratios, rate=None):
+    """The rows k (ascending) where ΔP/ΔPc changed by more than JUMP since row k − 1, or, with
+    `rate`, faster than `rate` per second."""
+    for k in range(1, len(ratios)):
+        change = abs(ratios[k][1] - ratios[k - 1][1])
+        if change > JUMP or (rate is not None and change > rate * max(ratios[k][0] - ratios[k - 1][0], 1e-300)):
+            yield k
+
+
 def before_jump(ratios):
     """The peak before a run's first jump of ΔP/ΔPc (by more than JUMP in one step, or to a
     value below 1/2; a smooth run moves it by a few 1e-3 a step and stays near or above 1):
     (peak, t_peak, t_cut, ratio at the cut, t_jump) over the rows up to MARGIN before the jump
     (a blow-up grows over a few steps) when ΔP/ΔPc at the cut is at least FALL below that
     peak (the peak had passed), else None; t_jump is None for a run without a jump."""
-    onset = next((k for k in range(1, len(ratios)) if abs(ratios[k][1] - ratios[k - 1][1]) > JUMP or ratios[k][1] < 0.5), None)
+    low = (k for k in range(1, len(ratios)) if ratios[k][1] < 0.5)
+    onset = min((k for k in (next(jumps(ratios), None), next(low, None)) if k is not None), default=None)
     window = ratios[:max(0, (len(ratios) if onset is None else onset) - MARGIN)]
     if not window:
         return None
@@ -192,13 +203,11 @@ def bursts_left_out(row, sweep_dir, f):
     millisecond): (f over the other steps, note); None where the largest value is outside every
     burst."""
     ratios = series_ratios(row, sweep_dir)
-    change = lambda k: abs(ratios[k][1] - ratios[k - 1][1])
-    jumps = [k for k in range(1, len(ratios))
-             if change(k) > JUMP or change(k) > RATE * max(ratios[k][0] - ratios[k - 1][0], 1e-300)]
-    if not jumps:
+    fast = list(jumps(ratios, RATE))
+    if not fast:
         return None
     burst = set()
-    for k in jumps:
+    for k in fast:
         burst.update(range(max(0, k - MARGIN), min(len(ratios), k + MARGIN + 1)))
     calm = [ratios[k][1] for k in range(len(ratios)) if k not in burst]
     if not calm or 1.0 / max(calm) <= f * (1.0 + 1e-12):
@@ -257,30 +266,31 @@ def relative_error(k, errors):
 
 
 def excluded_rows(root, scene, table_name, fixed):
-    """The rows of the points sweeps/TABLE.toml's `exclude` leaves out, with the reason: the
-    capsule radius a = ā β Hs against the inlet half height Hs (a capsule at least as wide as
-    the channel does not fit; the case validation refuses it)."""
-    path = os.path.join(root, "sweeps", table_name + ".toml")
+    """The rows of the points the sweep's `exclude` leaves out, with the reason: the capsule
+    radius a = ā β Hs against the inlet half height Hs (a capsule at least as wide as the
+    channel does not fit; the case validation refuses it). Read from the sweep's own record,
+    DIR/sweep.json: the sweep file as run (`sweep_text`) and its base case with the overrides
+    applied (`base_resolved`)."""
+    path = os.path.join(root, "data", "sweeps", table_name, "sweep.json")
     if not os.path.exists(path):
         return []
-    sweep = tomllib.load(open(path, "rb"))
-    base = tomllib.load(open(os.path.normpath(os.path.join(os.path.dirname(path), sweep["base"])), "rb"))
-    half_height = sweep.get("overrides", {}).get("geometry.inlet_half_height", base["geometry"]["inlet_half_height"])
+    record = json.load(open(path))
+    sweep = tomllib.loads(record["sweep_text"])
+    base = tomllib.loads(record["base_resolved"])
+    half_height = base["geometry"]["inlet_half_height"]
     axes = sweep["axes"]
-    names = list(axes)
     rows = []
-    for values in itertools.product(*(axes[n] for n in names)):
-        point = dict(zip(names, values))
+    for values in itertools.product(*axes.values()):
+        point = dict(zip(axes, values))
         if not any(all(point.get(k) == v for k, v in rule.items()) for rule in sweep.get("exclude", [])):
             continue
         short = {k.split(".")[-1]: v for k, v in point.items()}
-        law = short.get("law", fixed.get("law", sweep.get("overrides", {}).get("capsule.law", "")))
-        beta = float(short.get("beta", fixed.get("beta", 0)))
+        beta = float(short.get("beta", fixed.get("beta", base["geometry"]["beta"])))
         radius = short["radius_ratio"] * beta * half_height
         rows.append({
-            "scene": scene, "law": law, "radius_ratio": short["radius_ratio"], "preinflation": short["preinflation"],
-            "beta": beta, "ca_s": short["ca_s"], "status": "excluded", "f": "", "f_error": "",
-            "dp_mean_passage_ratio": "", "h_min_over_hs": "",
+            "scene": scene, "law": short.get("law", base["capsule"]["law"]), "radius_ratio": short["radius_ratio"],
+            "preinflation": short["preinflation"], "beta": beta, "ca_s": short["ca_s"], "status": "excluded", "f": "",
+            "f_error": "", "dp_mean_passage_ratio": "", "h_min_over_hs": "",
             "diagnosis": f"not run (excluded by sweeps/{table_name}.toml): the capsule radius a = ā β Hs = "
                          f"{radius * 1e3:.3f} mm is not smaller than the inlet half height Hs = {half_height * 1e3:.3f} mm; "
                          "the capsule does not fit the channel (capflow check refuses the case)",
