@@ -285,11 +285,14 @@ fn run_budgets_out_of_range() {
 
 /// A spent step budget ends the run with exit 3 after writing the finished steps: the series
 /// has exactly `time.max_steps` rows, the summary names the budget and its f is of those steps.
+/// The budget ends on a step the snapshot interval has just written (12 = 2 × 6): that
+/// snapshot is not written twice (it was, and the output error hid the budget's message).
 #[test]
 fn a_spent_step_budget_ends_with_exit_3_and_the_finished_steps_written() {
     let out = out_dir("step_budget");
     let o = out.display().to_string();
-    expect_exit(1, &["run", &case("constricted_channel_coarse.toml"), "--set", "time.max_steps=12", "--out", &o], 3, "time.max_steps = 12 attempts");
+    let args = ["run", &case("constricted_channel_coarse.toml"), "--set", "time.max_steps=12", "--set", "output.fields_every=6", "--out", &o];
+    expect_exit(1, &args, 3, "time.max_steps = 12 attempts");
     let (_, rows) = series(&out);
     assert_eq!(rows.len(), 12);
     let s = summary(&out);

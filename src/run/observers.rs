@@ -70,13 +70,15 @@ pub struct Fields {
     writer: Option<FieldWriter>,
     mesh: StructuredMesh,
     every: usize,
+    /// The time of the last snapshot, known on every rank (the writes are collective).
+    last_t: f64,
 }
 
 impl Fields {
     /// A new `fields.h5`, or (`resume_at` = Some(t)) the existing one with the snapshots
     /// after t removed.
     pub fn create(petsc: &Petsc, out: &Path, mesh: &StructuredMesh, every: usize, resume_at: Option<f64>) -> Result<Fields> {
-        let mut f = Fields { writer: None, mesh: mesh.clone(), every };
+        let mut f = Fields { writer: None, mesh: mesh.clone(), every, last_t: resume_at.unwrap_or(f64::NEG_INFINITY) };
         if petsc.rank() == 0 {
             let fm = FieldMesh { nodes: mesh.nodes.clone(), cells: mesh.sub_quads() };
             f.writer = Some(match resume_at {
@@ -108,7 +110,14 @@ impl Fields {
             });
             w.write_snapshot(t, &f.velocity, &f.node_pressure, &f.cell_pressure, poly.as_ref())?;
         }
+        self.last_t = t;
         Ok(())
+    }
+
+    /// Whether the last snapshot is at time t or later (a run ending on a step that was
+    /// just written, e.g. a spent step budget, must not write it twice).
+    pub fn holds(&self, t: f64) -> bool {
+        self.last_t >= t
     }
 }
 

@@ -193,7 +193,9 @@ fn finish(petsc: &Petsc, case: &Case, s: &mut Setup, summary: &mut Summary, init
         let state = if dt > 0.0 { "the failed attempt" } else { "the last finished step" };
         summary.failure = Some(format!("{e} (the last snapshot in fields.xdmf, at t = {t_failed:.6e} s, is {state})"));
         summary.failed_state_t = (dt > 0.0).then_some(t_failed);
-        fields.write(&s.solver, init.capsule.as_ref(), t_failed)?;
+        if !fields.holds(t_failed) {
+            fields.write(&s.solver, init.capsule.as_ref(), t_failed)?;
+        }
         return Err(e);
     }
     Ok(())
