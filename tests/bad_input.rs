@@ -277,6 +277,26 @@ fn membrane_points_follow_the_mesh() {
     assert!(!String::from_utf8_lossy(&o.stderr).contains("warning"), "a soft capsule is not warned about");
 }
 
+/// A stiff capsule in the constricted capillary with the one-iteration semi-implicit update is
+/// warned about (Table 5.3's Ca_s = 0.005 points need three); three iterations or a soft
+/// capsule are not.
+#[test]
+fn a_stiff_capsule_at_the_capillary_throat_is_told_to_iterate_the_membrane_update() {
+    let c = case("constricted_capillary_coarse.toml");
+    let stiff = |extra: &[&str]| {
+        let mut args = vec!["check", c.as_str(), "--set", "capsule.ca_s=0.005", "--set", "capsule.points=none"];
+        args.extend_from_slice(extra);
+        let o = capflow(1, &args);
+        assert_eq!(o.status.code(), Some(0));
+        String::from_utf8_lossy(&o.stderr).to_string()
+    };
+    let err = stiff(&[]);
+    assert!(err.contains("warning: time.membrane_iterations = 1: a stiff capsule (Ca_s = 0.005)"), "{err}");
+    assert!(err.contains("give time.membrane_iterations = 3"), "{err}");
+    assert!(!stiff(&["--set", "time.membrane_iterations=3"]).contains("warning"));
+    assert!(!stiff(&["--set", "capsule.ca_s=0.02"]).contains("warning"));
+}
+
 #[test]
 fn run_budgets_out_of_range() {
     expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.max_steps=0"], 2, "time.max_steps = 0: the step budget; allowed are integers ≥ 1");

@@ -862,23 +862,35 @@ fn element_size(case: &Case, x: f64) -> f64 {
     (case.length / case.nex as f64).min(across / case.ney as f64)
 }
 
-/// Warnings a valid case deserves: a stiff capsule (Ca_s ≤ 0.01) whose membrane points are
-/// more than 1.5× denser than [`default_points`] (the straight capillary at 174×20, Skalak
-/// Ca_s = 0.005: 160 points, 1.8× the rule, cross themselves at t = 0.012 s at Re = 1; 60
-/// points, remeshed to 119, run through).
+/// Warnings a valid case deserves:
+/// - a stiff capsule (Ca_s ≤ 0.01) whose membrane points are more than 1.5× denser than
+///   [`default_points`] (the straight capillary at 174×20, Skalak Ca_s = 0.005: 160 points,
+///   1.8× the rule, cross themselves at t = 0.012 s at Re = 1; 60 points, remeshed to 119, run
+///   through);
+/// - a stiff capsule in the constricted capillary with the linearised semi-implicit update (one
+///   iteration): the membrane stretched through the throat outgrows its linearisation (Table
+///   5.3 at Ca_s = 0.005, 10×87: 0 of 6 Skalak points passed the throat with one iteration, 6 of
+///   6 with three; docs/performance.md, "Stiff capsules").
 pub fn warnings(case: &Case) -> Vec<String> {
     let Some(c) = &case.capsule else { return Vec::new() };
+    let mut out = Vec::new();
     let rule = default_points(case, c.radius, c.center);
     if c.ca_s <= 0.01 && c.points as f64 > 1.5 * rule as f64 {
-        return vec![format!(
+        out.push(format!(
             "capsule.points = {}: a stiff capsule (Ca_s = {}) with {:.1}× the points of the default rule ({rule}: a spacing of {} element sizes); dense stiff membranes cross themselves or leave the fluid at the throat: leave capsule.points out or give about {rule}",
             c.points,
             c.ca_s,
             c.points as f64 / rule as f64,
             case.numerics.split_fraction
-        )];
+        ));
     }
-    Vec::new()
+    if c.ca_s <= 0.01 && case.scene == Scene::ConstrictedCapillary && case.membrane_semi_implicit && case.membrane_iterations == 1 {
+        out.push(format!(
+            "time.membrane_iterations = 1: a stiff capsule (Ca_s = {}) in the constricted capillary outgrows the linearised semi-implicit update in the throat (the membrane crosses itself or leaves the fluid there): give time.membrane_iterations = 3",
+            c.ca_s
+        ));
+    }
+    out
 }
 
 /// Check that `dir` exists or can be created, and is writable.
