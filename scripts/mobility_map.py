@@ -22,9 +22,10 @@ the scene's resolution study (docs/performance.md: channel 0.98, capillary 1.55)
 point's error
     e = |f_h − f_{h/r}| · r^p / (r^p − 1)
 (Richardson: f_h = f* + C h^p). Each pair's relative error e/f_h is carried to the points of
-the same scene and law: a point takes the largest relative error among the pairs of its ā (of
-the two pair ā around it where it has none) nearest to it in ln Ca_s, times its own f. The
-points with a pair of their own use it.
+the same scene and law: a point takes the pairs nearest to it in ln Ca_s (the error grows
+most with the stiffness), of those the ones of its ā (of the two pair ā around it where it has
+none), and the largest of their relative errors, times its own f. The points with a pair of
+their own use it.
 
 A failed point whose peak had clearly passed is kept, status ok, with f = ΔPc/ΔPmax over its
 steps before the blow-up (20 steps before the first jump of ΔP/ΔPc by more than 0.1 in a
@@ -248,21 +249,22 @@ def pair_errors(table, finer, gain, dirs):
 
 def relative_error(k, errors):
     """The rule of the module doc: the point's own pair, else, among the pairs of the same law,
-    those of the point's ā (of the two pair ā around it where it has none, the nearest one
-    outside their range), and of those the ones nearest in ln Ca_s; the largest of their
-    relative errors."""
+    those nearest in ln Ca_s, and of those the ones of the point's ā (of the two pair ā around
+    it where it has none, the nearest one outside their range); the largest of their relative
+    errors. (Where every pair Ca_s has a pair at every pair ā, taking ā first gives the same.)"""
     if k in errors:
         return errors[k]
     same = {e: v for e, v in errors.items() if e[4] == k[4]}
     if not same:
         return None
-    sizes = sorted({e[0] for e in same})
+    distance = {e: abs(math.log(e[3] / k[3])) for e in same}
+    d = min(distance.values())
+    nearest = {e: v for e, v in same.items() if distance[e] <= d + 1e-12}
+    sizes = sorted({e[0] for e in nearest})
     below = [a for a in sizes if a <= k[0]]
     above = [a for a in sizes if a >= k[0]]
     near = {below[-1] if below else above[0], above[0] if above else below[-1]}
-    cands = [(abs(math.log(e[3] / k[3])), v) for e, v in same.items() if e[0] in near]
-    d = min(c[0] for c in cands)
-    return max(v for c, v in cands if c <= d + 1e-12)
+    return max(v for e, v in nearest.items() if e[0] in near)
 
 
 def excluded_rows(root, scene, table_name, fixed):
