@@ -278,8 +278,8 @@ fn membrane_points_follow_the_mesh() {
 }
 
 /// A stiff capsule in the constricted capillary with the one-iteration semi-implicit update is
-/// warned about (Table 5.3's Ca_s = 0.005 points need three); three iterations or a soft
-/// capsule are not.
+/// warned about (Table 5.3's Ca_s = 0.005 points need five to end normally); more iterations or
+/// a soft capsule are not.
 #[test]
 fn a_stiff_capsule_at_the_capillary_throat_is_told_to_iterate_the_membrane_update() {
     let c = case("constricted_capillary_coarse.toml");
@@ -292,7 +292,7 @@ fn a_stiff_capsule_at_the_capillary_throat_is_told_to_iterate_the_membrane_updat
     };
     let err = stiff(&[]);
     assert!(err.contains("warning: time.membrane_iterations = 1: a stiff capsule (Ca_s = 0.005)"), "{err}");
-    assert!(err.contains("give time.membrane_iterations = 3"), "{err}");
+    assert!(err.contains("give time.membrane_iterations = 5"), "{err}");
     assert!(!stiff(&["--set", "time.membrane_iterations=3"]).contains("warning"));
     assert!(!stiff(&["--set", "capsule.ca_s=0.02"]).contains("warning"));
 }

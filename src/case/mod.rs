@@ -870,7 +870,7 @@ fn element_size(case: &Case, x: f64) -> f64 {
 /// - a stiff capsule in the constricted capillary with the linearised semi-implicit update (one
 ///   iteration): the membrane stretched through the throat outgrows its linearisation (Table
 ///   5.3 at Ca_s = 0.005, 10×87: 0 of 6 Skalak points passed the throat with one iteration, 6 of
-///   6 with three; docs/performance.md, "Stiff capsules").
+///   6 with three, and 5 of 6 end normally with five; docs/performance.md, "Stiff capsules").
 pub fn warnings(case: &Case) -> Vec<String> {
     let Some(c) = &case.capsule else { return Vec::new() };
     let mut out = Vec::new();
@@ -886,7 +886,7 @@ pub fn warnings(case: &Case) -> Vec<String> {
     }
     if c.ca_s <= 0.01 && case.scene == Scene::ConstrictedCapillary && case.membrane_semi_implicit && case.membrane_iterations == 1 {
         out.push(format!(
-            "time.membrane_iterations = 1: a stiff capsule (Ca_s = {}) in the constricted capillary outgrows the linearised semi-implicit update in the throat (the membrane crosses itself or leaves the fluid there): give time.membrane_iterations = 3",
+            "time.membrane_iterations = 1: a stiff capsule (Ca_s = {}) in the constricted capillary outgrows the linearised semi-implicit update in the throat (the membrane crosses itself or leaves the fluid there): give time.membrane_iterations = 5",
             c.ca_s
         ));
     }
