@@ -14,15 +14,15 @@ max_its=10000
 if [ "${1:-}" = "-n" ]; then ranks=$2; shift 2; fi
 if [ "${1:-}" = "--max-its" ]; then max_its=$2; shift 2; fi
 [ $# -gt 0 ] || { echo "usage: scripts/bench_fieldsplit.sh [-n RANKS] [--max-its N] NEYxNEX..." >&2; exit 2; }
+cargo build --release --bins
 bin=target/release/capflow
-[ -x $bin ] || cargo build --release --bins
-fieldsplit="-ksp_type fgmres -ksp_gmres_restart 200 -ksp_rtol 1e-6 -pc_type fieldsplit
- -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type upper
- -fieldsplit_u_ksp_type preonly -fieldsplit_u_pc_type hypre -fieldsplit_u_pc_hypre_type boomeramg
- -fieldsplit_u_pc_hypre_boomeramg_coarsen_type HMIS -fieldsplit_u_pc_hypre_boomeramg_interp_type ext+i
- -fieldsplit_u_pc_hypre_boomeramg_strong_threshold 0.5
- -fieldsplit_p_ksp_type preonly -fieldsplit_p_pc_type jacobi -ksp_converged_reason
- -ksp_monitor -ksp_max_it $max_its"
+fieldsplit=(-ksp_type fgmres -ksp_gmres_restart 200 -ksp_rtol 1e-6 -pc_type fieldsplit
+  -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type upper
+  -fieldsplit_u_ksp_type preonly -fieldsplit_u_pc_type hypre -fieldsplit_u_pc_hypre_type boomeramg
+  -fieldsplit_u_pc_hypre_boomeramg_coarsen_type HMIS -fieldsplit_u_pc_hypre_boomeramg_interp_type ext+i
+  -fieldsplit_u_pc_hypre_boomeramg_strong_threshold 0.5
+  -fieldsplit_p_ksp_type preonly -fieldsplit_p_pc_type jacobi -ksp_converged_reason
+  -ksp_monitor -ksp_max_it "$max_its")
 out=target/bench/fieldsplit
 mkdir -p $out
 launch=()
@@ -33,7 +33,7 @@ for mesh in "$@"; do
   ney=${mesh%x*}; nex=${mesh#*x}
   for solver in mumps fieldsplit; do
     opts=()
-    [ $solver = mumps ] || read -r -a opts <<< "$(echo $fieldsplit)"
+    [ $solver = mumps ] || opts=("${fieldsplit[@]}")
     log=$out/$mesh-np$ranks-$solver.log
     /usr/bin/time -f "time: %e s %M kB" "${launch[@]}" $bin run cases/constricted_channel.toml \
       --set capsule=none --set time=none --set mesh.ney="$ney" --set mesh.nex="$nex" \

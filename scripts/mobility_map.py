@@ -107,10 +107,11 @@ def series_ratios(row, sweep_dir):
     return [p for p in pairs if p[0] is not None and p[1] is not None]
 
 
-def confirmed_seal(row, sweep_dir):
+def confirmed_seal(row, ratios):
     """capflow's sealed-throat diagnosis, checked as capflow ≥ session 6 makes it: ΔP/ΔPc rose
-    smoothly (at most 5% a step) over the last 20 steps and the film was not negative."""
-    tail = [r for _, r in series_ratios(row, sweep_dir)][-20:]
+    smoothly (at most 5% a step) over the last 20 steps of `ratios` (the run's (t, ΔP/ΔPc)) and
+    the film was not negative."""
+    tail = [r for _, r in ratios][-20:]
     smooth = all(abs(b - a) <= 0.05 * max(abs(a), 1.0) for a, b in zip(tail, tail[1:]))
     film = re.search(r"film (-?[0-9.]+) radial elements", row.get("reason", ""))
     return smooth and film is not None and float(film.group(1)) >= 0.0
@@ -133,8 +134,9 @@ def failure_kind(reason):
     return ""
 
 
-def status(row, sweep_dir):
-    """ok, sealed, failed or pending, and the diagnosis (empty for ok)."""
+def status(row, ratios):
+    """ok, sealed, failed or pending, and the diagnosis (empty for ok); `ratios` is the run's
+    (t, ΔP/ΔPc)."""
     f = number(row.get("mobility_f"))
     if row.get("status") == "done" and f is not None:
         return "ok", ""
@@ -143,7 +145,7 @@ def status(row, sweep_dir):
     reason = clean(row.get("reason") or row.get("status") or "not run")
     if not reason.startswith("sealed throat"):
         return "failed", failure_kind(reason) + reason
-    if confirmed_seal(row, sweep_dir):
+    if confirmed_seal(row, ratios):
         return "sealed", reason
     return "failed", "a blow-up; not a seal (ΔP/ΔPc jumped or the membrane went through the wall): " + reason
 
@@ -175,9 +177,9 @@ def before_jump(ratios):
     return peak, t_peak, t_cut, last, None if onset is None else ratios[onset][0]
 
 
-def peak_passed(row, sweep_dir):
+def peak_passed(row, ratios):
     """A failed run whose ΔP/ΔPc peak had clearly passed before its blow-up: (f, note)."""
-    b = before_jump(series_ratios(row, sweep_dir))
+    b = before_jump(ratios)
     if b is None:
         return None
     peak, t_peak, t_cut, last, _ = b
@@ -186,24 +188,23 @@ def peak_passed(row, sweep_dir):
     return 1.0 / peak, note
 
 
-def late_jump(row, sweep_dir, f):
+def late_jump(ratios, f):
     """A finished run whose largest ΔP/ΔPc is a jump after its real peak had passed (the
     re-expanding capsule meeting the diverging wall of the coarse capillary): (f from before
     the jump, note); None where the run has no jump or its peak was not passed before it."""
-    b = before_jump(series_ratios(row, sweep_dir))
+    b = before_jump(ratios)
     if b is None or b[4] is None or 1.0 / b[0] <= f * (1.0 + 1e-12):
         return None
     peak, t_peak, _, _, t_jump = b
     return 1.0 / peak, f"a jump of ΔP/ΔPc at t = {t_jump:.4g} s after the peak {peak:.4g} at t = {t_peak:.4g} s is left out (f with it {f:.4g})"
 
 
-def bursts_left_out(row, sweep_dir, f):
+def bursts_left_out(ratios, f):
     """A finished run whose largest ΔP/ΔPc lies in a burst (steps within MARGIN of a change by
     more than JUMP in one step or faster than RATE per second: a stiff membrane near its
     stability limit, Δt cut to 1e-5 s, ΔP swinging between −10 and 10 ΔPc within a
     millisecond): (f over the other steps, note); None where the largest value is outside every
     burst."""
-    ratios = series_ratios(row, sweep_dir)
     fast = list(jumps(ratios, RATE))
     if not fast:
         return None
@@ -220,15 +221,17 @@ def bursts_left_out(row, sweep_dir, f):
 
 
 def resolved(row, sweep_dir):
-    """(status, f, passage mean, diagnosis) of a sweep row with the rules of the module doc."""
-    st, diagnosis = status(row, sweep_dir)
+    """(status, f, passage mean, diagnosis) of a sweep row with the rules of the module doc; its
+    series is read once for all of them."""
+    ratios = series_ratios(row, sweep_dir)
+    st, diagnosis = status(row, ratios)
     f = number(row.get("mobility_f")) if st == "ok" else None
     mean = row.get("dp_mean_passage_ratio", "") if st == "ok" else ""
-    partial = peak_passed(row, sweep_dir) if st in ("failed", "sealed") else None
+    partial = peak_passed(row, ratios) if st in ("failed", "sealed") else None
     if partial:
         st, (f, diagnosis) = "ok", partial
     elif st == "ok":
-        jump = late_jump(row, sweep_dir, f) or bursts_left_out(row, sweep_dir, f)
+        jump = late_jump(ratios, f) or bursts_left_out(ratios, f)
         if jump:
             (f, diagnosis), mean = jump, ""
     return st, f, mean, diagnosis

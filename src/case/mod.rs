@@ -862,8 +862,13 @@ fn element_size(case: &Case, x: f64) -> f64 {
     (case.length / case.nex as f64).min(across / case.ney as f64)
 }
 
+/// The capillary number at and below which a capsule counts as stiff for [`warnings`]: the
+/// stiff end of the thesis's tables (0.005, 0.01) where the membrane's point density and the
+/// membrane update decide whether a run survives.
+const STIFF_CA_S: f64 = 0.01;
+
 /// Warnings a valid case deserves:
-/// - a stiff capsule (Ca_s ≤ 0.01) whose membrane points are more than 1.5× denser than
+/// - a stiff capsule (Ca_s ≤ [`STIFF_CA_S`]) whose membrane points are more than 1.5× denser than
 ///   [`default_points`] (the straight capillary at 174×20, Skalak Ca_s = 0.005: 160 points,
 ///   1.8× the rule, cross themselves at t = 0.012 s at Re = 1; 60 points, remeshed to 119, run
 ///   through);
@@ -875,7 +880,8 @@ pub fn warnings(case: &Case) -> Vec<String> {
     let Some(c) = &case.capsule else { return Vec::new() };
     let mut out = Vec::new();
     let rule = default_points(case, c.radius, c.center);
-    if c.ca_s <= 0.01 && c.points as f64 > 1.5 * rule as f64 {
+    let stiff = c.ca_s <= STIFF_CA_S;
+    if stiff && c.points as f64 > 1.5 * rule as f64 {
         out.push(format!(
             "capsule.points = {}: a stiff capsule (Ca_s = {}) with {:.1}× the points of the default rule ({rule}: a spacing of {} element sizes); dense stiff membranes cross themselves or leave the fluid at the throat: leave capsule.points out or give about {rule}",
             c.points,
@@ -884,7 +890,7 @@ pub fn warnings(case: &Case) -> Vec<String> {
             case.numerics.split_fraction
         ));
     }
-    if c.ca_s <= 0.01 && case.scene == Scene::ConstrictedCapillary && case.membrane_semi_implicit && case.membrane_iterations == 1 {
+    if stiff && case.scene == Scene::ConstrictedCapillary && case.membrane_semi_implicit && case.membrane_iterations == 1 {
         out.push(format!(
             "time.membrane_iterations = 1: a stiff capsule (Ca_s = {}) in the constricted capillary outgrows the linearised semi-implicit update in the throat (the membrane crosses itself or leaves the fluid there): give time.membrane_iterations = 5",
             c.ca_s
