@@ -66,6 +66,9 @@ const FUNCTIONS: &[&str] = &[
     "MatAssemblyEnd",
     "MatGetInfo",
     "MatMult",
+    "MatCreateShell",
+    "MatShellSetOperation",
+    "MatShellGetContext",
     "KSPCreate",
     "KSPDestroy",
     "KSPSetType",
@@ -82,6 +85,11 @@ const FUNCTIONS: &[&str] = &[
     "PCFactorGetMatrix",
     "PCGetType",
     "PCSetFromOptions",
+    "PCShellSetApply",
+    "PCShellSetContext",
+    "PCShellGetContext",
+    "KSPSetTolerances",
+    "KSPSetPCSide",
     "PCFieldSplitSetIS",
     "PCFieldSplitSetSchurPre",
     "ISCreateStride",
@@ -93,6 +101,7 @@ const FUNCTIONS: &[&str] = &[
     "SNESGetKSP",
     "SNESSetTolerances",
     "SNESSetFromOptions",
+    "SNESSetOptionsPrefix",
     "SNESSolve",
     "SNESGetConvergedReason",
     "SNESGetIterationNumber",
@@ -103,7 +112,7 @@ const FUNCTIONS: &[&str] = &[
     "PetscLogStagePop",
 ];
 
-const TYPES: &[&str] = &["PetscErrorType", "MatInfo", "MatInfoType", "MatOption", "NormType", "PCFieldSplitSchurPreType"];
+const TYPES: &[&str] = &["PetscErrorType", "MatInfo", "MatInfoType", "MatOption", "NormType", "PCFieldSplitSchurPreType", "MatOperation", "PCSide"];
 
 const VARS: &[&str] = &["SNESConvergedReasons"];
 

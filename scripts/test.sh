@@ -11,4 +11,4 @@ source scripts/env.sh
 # tests start; pvpython embeds Debian's interpreter either way
 export PATH="$PWD/.venv/bin:$PATH"
 cargo build --release --bins
-CAPFLOW_BIN="$PWD/target/release/capflow" cargo test --release -- --test-threads=1 "$@"
+CAPFLOW_BIN="$PWD/target/release/capflow" cargo test --release --no-fail-fast -- --test-threads=1 "$@"

@@ -3,6 +3,7 @@
 use capflow::case::{self, Case};
 use capflow::error::{Error, Result};
 use capflow::fem::geometry::Geometry;
+use capflow::ib::capsule::CouplingScheme;
 use capflow::petsc::Petsc;
 use capflow::{bench, run, verify};
 use clap::{Parser, Subcommand, ValueEnum};
@@ -377,10 +378,10 @@ fn describe(c: &Case) -> String {
             k.radius, k.preinflation, k.shear_modulus, k.ca_s, k.law, k.poisson, k.thickness, k.center[0], k.center[1], k.points
         );
         if c.time.is_some() {
-            s += &if c.membrane_semi_implicit() {
-                format!("  membrane      semi-implicit update, {} Newton iteration(s)\n", c.membrane_iterations)
-            } else {
-                "  membrane      explicit update (RK4 in the frozen velocity)\n".to_string()
+            s += &match c.membrane_update {
+                CouplingScheme::SemiImplicit => format!("  membrane      semi-implicit update, {} Newton iteration(s)\n", c.membrane_iterations),
+                CouplingScheme::Implicit => "  membrane      implicit coupling (Newton–Krylov on the membrane positions, one fluid back-solve per product)\n".to_string(),
+                CouplingScheme::Explicit => "  membrane      explicit update (RK4 in the frozen velocity)\n".to_string(),
             };
         }
         if k.tension_field {

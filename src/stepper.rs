@@ -5,10 +5,11 @@
 //! d. remesh the membrane grid, cut grid-scale folds, restore the enclosed area or volume;
 //! e. hand the finished step to the run's observers (series, fields, checkpoint, progress).
 
-use crate::error::{Error, Result};
+use crate::error::{Error, FailureKind, Result};
 use crate::flow::problem::LocalField;
 use crate::flow::{FlowSolver, StepReport};
-use crate::ib::capsule::{CapsuleStage, MembraneReport};
+use crate::ib::capsule::{CapsuleStage, CouplingScheme, MembraneReport};
+use crate::ib::implicit::{implicit_update, StepStart};
 use crate::ib::{coupling, Locator};
 use crate::membrane::Topology;
 use crate::mesh::StructuredMesh;
@@ -84,6 +85,9 @@ pub struct TimeControl {
     pub reject_displacement: f64,
     /// `time.end_after_passage`: the x the capsule's rear passes to end the run (3L/4).
     pub passage_end_x: Option<f64>,
+    /// The order of the time scheme (1 backward Euler, 2 BDF2): which local error estimate
+    /// the error control takes and how far below τ it must be before Δt doubles.
+    pub order: usize,
 }
 
 impl TimeControl {
@@ -110,10 +114,10 @@ pub struct Clock {
     pub dt_min_used: f64,
     #[serde(default)]
     pub limit_at_failure: f64,
-    /// The monitored quantity (ΔP/ΔPc, or D_xy in the shear box) at the last two steps,
-    /// (t, value) each, for the error estimate; `monitored` of them are set.
+    /// The monitored quantity (ΔP/ΔPc, or D_xy in the shear box) at the last three steps,
+    /// (t, value) each, oldest first, for the error estimate; the last `monitored` are set.
     #[serde(default)]
-    pub monitor: [[f64; 2]; 2],
+    pub monitor: [[f64; 2]; 3],
     #[serde(default)]
     pub monitored: usize,
 }
@@ -126,7 +130,7 @@ impl Clock {
 
     /// The clock of a fresh run with nominal step `dt`.
     pub fn start(dt: f64) -> Clock {
-        Clock { step: 0, t: 0.0, dt, good: 0, ceiling: dt, dt_min_used: dt, limit_at_failure: 0.0, monitor: [[0.0; 2]; 2], monitored: 0 }
+        Clock { step: 0, t: 0.0, dt, good: 0, ceiling: dt, dt_min_used: dt, limit_at_failure: 0.0, monitor: [[0.0; 2]; 3], monitored: 0 }
     }
 }
 
@@ -158,7 +162,7 @@ fn finished(comm: &SimpleCommunicator, ctl: &TimeControl, clock: &Clock, capsule
 /// ceiling).
 fn stiffness_limit(capsule: Option<&CapsuleStage>, ctl: &TimeControl) -> f64 {
     match capsule {
-        Some(c) if c.is_stiff() && (ctl.adaptive || !c.semi_implicit) => c.stability_limit(ctl.viscosity),
+        Some(c) if c.is_stiff() && (ctl.adaptive || c.coupling == CouplingScheme::Explicit) => c.stability_limit(ctl.viscosity),
         _ => f64::MAX,
     }
 }
@@ -209,6 +213,28 @@ pub fn local_error(prev: [f64; 2], cur: [f64; 2], new: [f64; 2]) -> f64 {
     (new[1] - predicted).abs() / (1.0 + h_prev / h)
 }
 
+/// The local error of variable-step BDF2 over the step from t_n to t_{n+1}, from the quadratic
+/// extrapolation r_pred of the monitored value through the three previous points `prev`
+/// (oldest first): r_{n+1} − r_pred = (r‴/6)(t_{n+1} − t_{n−2})(t_{n+1} − t_{n−1})(t_{n+1} − t_n),
+/// and BDF2 errs by c r‴, c its defect on t³/6 for this pair of steps (−2h³/9 for equal
+/// steps), so LTE ≈ 6 |c| |r_{n+1} − r_pred| / Π(t_{n+1} − t_i). Points are (t, r).
+pub fn local_error_bdf2(prev: [[f64; 2]; 3], new: [f64; 2]) -> f64 {
+    let [a, b, c] = prev;
+    let (h_prev, h) = (c[0] - b[0], new[0] - c[0]);
+    if !(b[0] - a[0] > 0.0 && h_prev > 0.0 && h > 0.0) {
+        return 0.0;
+    }
+    let t = new[0];
+    let lagrange = |ti: f64, tj: f64, tk: f64| (t - tj) * (t - tk) / ((ti - tj) * (ti - tk));
+    let predicted = a[1] * lagrange(a[0], b[0], c[0]) + b[1] * lagrange(b[0], a[0], c[0]) + c[1] * lagrange(c[0], a[0], b[0]);
+    let [a0, a1, a2] = crate::flow::solver::bdf2_coefficients(h / h_prev);
+    // the defect of BDF2 on y = s³/6 with s = t − t_{n+1} (y(0) = y'(0) = 0, y''' = 1)
+    let y = |s: f64| s * s * s / 6.0;
+    let defect = (a1 * y(-h) + a2 * y(-h - h_prev)) / a0;
+    let span = (t - a[0]) * (t - b[0]) * (t - c[0]);
+    (6.0 * defect / span).abs() * (new[1] - predicted).abs()
+}
+
 /// Error control after an accepted step (Δt only doubles or halves, so the kept Jacobian is
 /// refactored only then): halve Δt when the local error exceeds τ (down to
 /// `numerics.error_dt_floor` × time.dt) or the membrane moved more than `max_displacement`
@@ -223,9 +249,16 @@ fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case:
     if regridded {
         clock.monitored = 0;
     }
-    let err = (clock.monitored >= 2 && clock.good >= 2).then(|| local_error(clock.monitor[0], clock.monitor[1], point));
-    clock.monitor = [clock.monitor[1], point];
-    clock.monitored = (clock.monitored + 1).min(2);
+    let m = clock.monitor;
+    let err = match ctl.order {
+        1 => (clock.monitored >= 2 && clock.good >= 2).then(|| local_error(m[1], m[2], point)),
+        _ => (clock.monitored >= 3 && clock.good >= 3).then(|| local_error_bdf2(m, point)),
+    };
+    clock.monitor = [m[1], m[2], point];
+    clock.monitored = (clock.monitored + 1).min(3);
+    // doubling Δt multiplies a local error of order p by 2^(p+1): it must be that far below τ,
+    // and half as far again
+    let grow_below = ec.tolerance / 2f64.powi(ctl.order as i32 + 2);
     let dt_used = clock.dt;
     let moved = membrane.displacement;
     // the error halves Δt down to its floor only: below it the estimate sees the ΔP jitter of
@@ -234,7 +267,7 @@ fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case:
     if (error_halves || moved > ec.max_displacement) && 0.5 * clock.dt >= ctl.dt_min {
         clock.dt *= 0.5;
         clock.good = 0;
-    } else if err.is_some_and(|e| e < ec.tolerance / 8.0) && moved < 0.5 * ec.max_displacement && clock.good >= ec.grow_after {
+    } else if err.is_some_and(|e| e < grow_below) && moved < 0.5 * ec.max_displacement && clock.good >= ec.grow_after {
         clock.dt = (2.0 * clock.dt).min(clock.ceiling).min(ec.dt_max);
         clock.good = 0;
     }
@@ -250,7 +283,7 @@ fn control_error(comm: &SimpleCommunicator, ctl: &TimeControl, ec: &crate::case:
 fn reject_jump<T>(ctl: &TimeControl, step: (StepReport, MembraneReport, T)) -> Result<(StepReport, MembraneReport, T)> {
     let moved = step.1.displacement;
     if ctl.adaptive && moved > ctl.reject_displacement {
-        return Err(Error::Solve(format!(
+        return Err(Error::Failed(FailureKind::Jump, format!(
             "a membrane point moved {moved:.2} element sizes in one step (numerics.reject_displacement = {})",
             ctl.reject_displacement
         )));
@@ -308,27 +341,26 @@ pub fn run_transient(
     while !finished(comm, ctl, &clock, capsule.as_deref(), outlet_x) {
         let step = clock.step + 1;
         if let Some(m) = budget.spent(comm, ctl, &clock) {
-            return Ending { clock, failure: Some((Error::Solve(m), 0.0)) };
+            return Ending { clock, failure: Some((Error::Failed(FailureKind::Budget, m), 0.0)) };
         }
         let limit = stiffness_limit(capsule.as_deref(), ctl);
-        let explicit_limit = match capsule.as_deref() {
-            Some(c) if !c.semi_implicit => limit,
-            Some(_) => ctl.semi_implicit_reach * limit,
-            None => f64::MAX,
+        let explicit_limit = match capsule.as_deref().map(|c| c.coupling) {
+            Some(CouplingScheme::Explicit) => limit,
+            Some(CouplingScheme::SemiImplicit) => ctl.semi_implicit_reach * limit,
+            Some(CouplingScheme::Implicit) | None => f64::MAX,
         };
         let (dt, t) = next_step(ctl, &clock, explicit_limit);
         warner.check(comm, step, clock.t, dt, explicit_limit);
-        let at = |e: Error| match e {
-            Error::Solve(m) => Error::Solve(format!("step {step}, t = {t:.6e} s, Δt = {dt:.3e} s: {m}")),
-            other => other,
-        };
-        let backup = if ctl.adaptive { capsule.as_deref().map(|c| c.membrane.clone()) } else { None };
+        let at = |e: Error| e.within(&format!("step {step}, t = {t:.6e} s, Δt = {dt:.3e} s"));
+        let backup = if ctl.adaptive { capsule.as_deref().map(|c| (c.membrane.clone(), c.history.clone())) } else { None };
         let attempt = advance(comm, mesh, &locator, solver, capsule.as_deref_mut(), dt, ctl.viscosity, times);
         let (rep, membrane, field) = match attempt.and_then(|v| reject_jump(ctl, v)) {
             Ok(v) => v,
-            Err(Error::Solve(m)) if ctl.adaptive && dt * 0.5 >= ctl.dt_min => {
-                if let (Some(c), Some(b)) = (capsule.as_deref_mut(), backup) {
-                    c.membrane = b;
+            Err(e) if e.retryable() && ctl.adaptive && dt * 0.5 >= ctl.dt_min => {
+                let m = e.message().to_string();
+                if let (Some(c), Some((m, h))) = (capsule.as_deref_mut(), backup) {
+                    c.membrane = m;
+                    c.history = h;
                 }
                 if let Err(e) = solver.undo_step() {
                     return Ending { clock, failure: Some((e, dt)) };
@@ -406,7 +438,7 @@ struct LimitWarning {
 impl LimitWarning {
     fn new(capsule: Option<&CapsuleStage>, ctl: &TimeControl) -> LimitWarning {
         let warned = match capsule {
-            Some(c) if c.is_stiff() && !c.semi_implicit => ctl.dt > c.stability_limit(ctl.viscosity),
+            Some(c) if c.is_stiff() && c.coupling == CouplingScheme::Explicit => ctl.dt > c.stability_limit(ctl.viscosity),
             _ => true,
         };
         LimitWarning { warned, adaptive: ctl.adaptive }
@@ -422,6 +454,25 @@ impl LimitWarning {
             self.warned = true;
         }
     }
+}
+
+/// The configuration a BDF2 step of the implicit coupling freezes its spreading and
+/// interpolation at, and the forces there: X̃ = X_n + ω (X_n − X_{n−1}), ω = Δt/Δt_prev, the
+/// linear extrapolation of the points, O(Δt²) from X_{n+1} (at X_n, as backward Euler freezes
+/// them, the lag of the force's location would make the step first order). None (freeze at
+/// X_n) for the other schemes, without history, or where X̃ leaves the fluid.
+fn extrapolated_configuration(locator: &Locator, solver: &FlowSolver, c: &CapsuleStage, dt: f64) -> Option<(Vec<crate::ib::Location>, Vec<[f64; 2]>)> {
+    if c.coupling != CouplingScheme::Implicit || solver.scheme() != crate::flow::solver::TimeScheme::Bdf2 {
+        return None;
+    }
+    let (prev, dt_prev) = (c.history.as_ref()?, solver.last_step()?);
+    let omega = dt / dt_prev;
+    let mut m = c.membrane.clone();
+    for (x, p) in m.points.iter_mut().zip(prev) {
+        *x = [x[0] + omega * (x[0] - p[0]), x[1] + omega * (x[1] - p[1])];
+    }
+    let locs = coupling::locate_all(locator, &m.points).ok()?;
+    Some((locs, c.forces.forces(&m)))
 }
 
 /// One step of section 4.6 (a–d) with step size `dt`.
@@ -444,6 +495,9 @@ fn advance(
         locs = coupling::locate_all(locator, &c.membrane.points)?;
         if c.is_stiff() {
             g_old = c.point_forces();
+            if let Some((l, g)) = extrapolated_configuration(locator, solver, c, dt) {
+                (locs, g_old) = (l, g);
+            }
             coupling::set_point_forces(solver.snes.problem_mut(), &locs, &g_old);
         }
     }
@@ -459,8 +513,44 @@ fn advance(
     let Some(c) = capsule else { return Ok((rep, MembraneReport::default(), field)) };
     let _stage = crate::petsc::log::stage("capflow: membrane");
     let tm = Instant::now();
-    let report = c.after_fluid_step(comm, mesh, locator, (solver.problem(), &field), dt, viscosity, (&locs, &g_old))?;
+    let out = if c.coupling == CouplingScheme::Implicit && c.is_stiff() {
+        implicit_membrane_step(comm, (mesh, locator), solver, c, (dt, viscosity), (&locs, &g_old), (rep, field))
+    } else {
+        let report = c.after_fluid_step(comm, mesh, locator, (solver.problem(), &field), dt, viscosity, (&locs, &g_old))?;
+        Ok((rep, report, field))
+    };
     times.membrane_s += tm.elapsed().as_secs_f64();
+    out
+}
+
+/// The membrane stages of an implicit step (c–d with [`implicit_update`]): the implicit solve
+/// for X_{n+1} (backward Euler, or BDF2 after a BDF2 fluid step on unchanged points), the fluid
+/// solved again with the forces G(X_{n+1}) spread at X_{n+1} (from the linearised state, so ΔP
+/// belongs to X_{n+1}), then the correction, remeshing and fold repair as in the other schemes.
+fn implicit_membrane_step(
+    comm: &SimpleCommunicator,
+    (mesh, locator): (&StructuredMesh, &Locator),
+    solver: &mut FlowSolver,
+    c: &mut CapsuleStage,
+    (dt, viscosity): (f64, f64),
+    (locs, g_old): (&[crate::ib::Location], &[[f64; 2]]),
+    (mut rep, field): (StepReport, LocalField),
+) -> Result<(StepReport, MembraneReport, LocalField)> {
+    let before = c.membrane.points.clone();
+    let start = StepStart { locator, field: &field, locs, g_old, history: c.history.as_deref() };
+    let implicit = implicit_update(comm, solver, (&mut c.membrane, &c.forces, c.measure), &start, dt, viscosity, &c.implicit)?;
+    let new_locs = coupling::locate_all(locator, &c.membrane.points)?;
+    coupling::set_point_forces(solver.snes.problem_mut(), &new_locs, &c.point_forces());
+    let again = solver.resolve_step()?;
+    rep.newton_its += again.newton_its;
+    rep.ksp_its += again.ksp_its + implicit.back_solves as i32;
+    rep.jacobian_assemblies += again.jacobian_assemblies;
+    rep.wall_s += again.wall_s;
+    let field = solver.snes.problem_mut().local_field(&solver.x)?;
+    let mut report = c.finish_step(mesh, locator, &before, locs)?;
+    report.implicit = implicit;
+    let regridded = report.remesh.split + report.remesh.merged + report.folds > 0;
+    c.history = (!regridded).then_some(before);
     Ok((rep, report, field))
 }
 
@@ -480,5 +570,28 @@ mod tests {
         }
         // a straight line has none
         assert!(local_error([0.0, 1.0], [0.1, 1.2], [0.3, 1.6]).abs() < 1e-15);
+    }
+
+    /// On a cubic the BDF2 estimate is BDF2's own local error, |α0 r_{n+1} + α1 r_n +
+    /// α2 r_{n−1} − h r'_{n+1}| / α0, for equal and unequal steps (2 a h³ · 6/9 for equal steps
+    /// of r = a t³ + …); on a quadratic it is zero.
+    #[test]
+    fn local_error_bdf2_is_the_bdf2_truncation_error_of_a_cubic() {
+        let a = 2.5;
+        let r = |t: f64| a * t * t * t - 0.7 * t * t + 0.3 * t + 1.0;
+        let dr = |t: f64| 3.0 * a * t * t - 1.4 * t + 0.3;
+        for (h2, h1, h) in [(0.1, 0.1, 0.1), (0.1, 0.05, 0.1), (0.2, 0.1, 0.05), (0.05, 0.1, 0.2)] {
+            let t0 = 1.0;
+            let (t1, t2) = (t0 + h2, t0 + h2 + h1);
+            let t3 = t2 + h;
+            let est = local_error_bdf2([[t0, r(t0)], [t1, r(t1)], [t2, r(t2)]], [t3, r(t3)]);
+            let [a0, a1, a2] = crate::flow::solver::bdf2_coefficients(h / h1);
+            let defect = ((a0 * r(t3) + a1 * r(t2) + a2 * r(t1) - h * dr(t3)) / a0).abs();
+            assert!((est - defect).abs() < 1e-9 * defect, "steps {h2} {h1} {h}: {est} vs {defect}");
+        }
+        let equal = local_error_bdf2([[0.0, r(0.0)], [0.1, r(0.1)], [0.2, r(0.2)]], [0.3, r(0.3)]);
+        assert!((equal - 2.0 / 9.0 * 6.0 * a * 1e-3).abs() < 1e-12, "{equal}");
+        let q = |t: f64| 3.0 * t * t - t;
+        assert!(local_error_bdf2([[0.0, q(0.0)], [0.1, q(0.1)], [0.3, q(0.3)]], [0.4, q(0.4)]) < 1e-14);
     }
 }

@@ -217,8 +217,12 @@ fn capsule_at_the_outlet_ends_the_run() {
 
 #[test]
 fn unknown_membrane_update() {
-    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_update=\"implicit\""], 2, "time.membrane_update");
-    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_update=\"implicit\""], 2, "\"semi-implicit\"");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_update=\"rk4\""], 2, "time.membrane_update");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_update=\"implicitly\""], 2, "\"semi-implicit\" and \"implicit\"");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.scheme=\"crank_nicolson\""], 2, "time.scheme = \"crank_nicolson\": allowed are \"backward_euler\" and \"bdf2\"");
+    // BDF2 with a first-order membrane update is refused; with the implicit coupling it is not
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.scheme=\"bdf2\""], 2, "allowed with a capsule is time.membrane_update = \"implicit\"");
+    expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.scheme=\"bdf2\"", "--set", "time.membrane_update=\"implicit\""], 0, "");
     expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_iterations=0"], 2, "time.membrane_iterations");
     expect_exit(1, &["check", &case("constricted_channel_coarse.toml"), "--set", "time.membrane_iterations=0"], 2, "1 to 20");
 }
@@ -292,8 +296,9 @@ fn a_stiff_capsule_at_the_capillary_throat_is_told_to_iterate_the_membrane_updat
     };
     let err = stiff(&[]);
     assert!(err.contains("warning: time.membrane_iterations = 1: a stiff capsule (Ca_s = 0.005)"), "{err}");
-    assert!(err.contains("give time.membrane_iterations = 5"), "{err}");
+    assert!(err.contains("give time.membrane_update = \"implicit\"") && err.contains("time.membrane_iterations = 5"), "{err}");
     assert!(!stiff(&["--set", "time.membrane_iterations=3"]).contains("warning"));
+    assert!(!stiff(&["--set", "time.membrane_update=\"implicit\""]).contains("warning"));
     assert!(!stiff(&["--set", "capsule.ca_s=0.02"]).contains("warning"));
 }
 
@@ -317,6 +322,7 @@ fn a_spent_step_budget_ends_with_exit_3_and_the_finished_steps_written() {
     assert_eq!(rows.len(), 12);
     let s = summary(&out);
     assert!(s["failure"].as_str().unwrap().contains("the last finished step"), "{}", s["failure"]);
+    assert_eq!(s["failure_kind"], "budget");
     assert!((num(&s, "t_final") - 0.012).abs() < 1e-12, "t_final {}", s["t_final"]);
     assert!(s["failed_state_t"].is_null());
 }
@@ -337,4 +343,18 @@ fn end_after_passage_stops_once_the_rear_has_passed_three_quarters() {
     assert!(rows[n - 1][rear] >= quarter && rows[n - 2][rear] < quarter, "x_rear {} then {}", rows[n - 2][rear], rows[n - 1][rear]);
     assert!(num(&s, "t_final") < 2.0 && s["mobility_f"].as_f64().unwrap() > 0.7);
     expect_exit(1, &["check", &case("shear_flow_coarse.toml"), "--set", "time.end_after_passage=true"], 2, "time.end_after_passage");
+}
+
+/// A fluid Newton solve that cannot reach its tolerance (one iteration allowed, an absolute
+/// tolerance below round-off) ends the run with exit 3 and `failure_kind = "newton_diverged"`.
+#[test]
+fn a_diverged_fluid_solve_is_written_as_its_kind() {
+    let out = out_dir("newton_diverged");
+    let o = out.display().to_string();
+    let args = ["run", &case("constricted_channel_coarse.toml"), "--out", &o, "--set", "time.t_end=0.005", "--", "-snes_max_it", "1", "-snes_atol", "1e-300", "-snes_rtol", "1e-300", "-snes_stol", "1e-300"];
+    let r = capflow(1, &args);
+    assert_eq!(r.status.code(), Some(3), "{}", String::from_utf8_lossy(&r.stderr));
+    let s = summary(&out);
+    assert_eq!(s["converged"], false);
+    assert_eq!(s["failure_kind"], "newton_diverged", "{}", s["failure"]);
 }

@@ -159,31 +159,22 @@ fn semi_implicit_membrane_update_converges_at_first_order() {
     assert!((1.5..2.6).contains(&ratio), "ratio {ratio}: not first order");
 }
 
-/// A very stiff capsule (Ca_s = 0.001, coarse channel, adaptive Δt from 1e-3 s) with Δt not
-/// bounded by the explicit-coupling estimate (`numerics.semi_implicit_reach = 1e6`; the default
-/// 16 holds Δt at 2e-4 s, where one iteration suffices): the linearly implicit update (one
-/// Newton iteration) fails within the first steps, Newton iterations on the implicit membrane
-/// equation (`time.membrane_iterations = 5`) carry it to t = 0.3 s with Δt ≥ 2.5e-4 s, 20× the
-/// explicit-coupling estimate (1.27e-5 s), the area kept to 1e-9.
+/// A very stiff capsule (Ca_s = 0.001, coarse channel, adaptive Δt from 1e-3 s) with the
+/// implicit coupling: Δt is never cut on the way to t = 0.3 s although it is about 80
+/// explicit-coupling estimates (1.27e-5 s); the area is kept to 1e-9. (The semi-implicit update
+/// needed five Newton iterations here and then sat at its stability edge: whether it crossed
+/// itself depended on the CPU's round-off.)
 #[test]
-fn newton_iterated_membrane_update_carries_a_very_stiff_capsule() {
-    let base = [
+fn the_implicit_coupling_carries_a_very_stiff_capsule_without_cutting_the_step() {
+    let extra = [
         "--set", "capsule.ca_s=0.001", "--set", "time.t_end=0.3", "--set", "time.adaptive=true",
-        "--set", "time.membrane_update=\"semi-implicit\"", "--set", "numerics.semi_implicit_reach=1e6",
+        "--set", "time.membrane_update=\"implicit\"", "--set", "output.fields_every=100000",
     ];
-    let out = out_dir("very_stiff_it1");
-    let o = out.display().to_string();
-    let c = case("constricted_channel_coarse.toml");
-    let mut args = vec!["run", c.as_str(), "--out", o.as_str()];
-    args.extend_from_slice(&base);
-    let r = capflow(1, &args);
-    assert_eq!(r.status.code(), Some(3), "one iteration should not suffice: {}", String::from_utf8_lossy(&r.stderr));
-    let mut extra: Vec<&str> = base.to_vec();
-    extra.extend_from_slice(&["--set", "time.membrane_iterations=5"]);
-    let (_, s) = run_case("constricted_channel_coarse.toml", 1, "very_stiff_it5", &extra);
-    assert_eq!(s["converged"], true);
+    let (_, s) = run_case("constricted_channel_coarse.toml", 1, "very_stiff_implicit", &extra);
+    assert_eq!(s["converged"], true, "{}", s["failure"]);
     assert!((num(&s, "t_final") - 0.3).abs() < 1e-9);
-    assert!(num(&s, "dt_min_used") >= 2.5e-4 - 1e-12, "Δt fell to {}", num(&s, "dt_min_used"));
+    // (the last step may be shorter by round-off, to land on t_end)
+    assert!(num(&s, "dt_min_used") > 0.999e-3, "Δt was cut to {}", num(&s, "dt_min_used"));
     assert!(num(&s, "dt_stability_estimate") < 2e-5);
     assert!(num(&s, "volume_change_max").abs() < 1e-9);
 }

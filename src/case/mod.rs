@@ -4,6 +4,9 @@ pub mod schema;
 
 use crate::error::{input, Error, Result};
 use crate::fem::geometry::Geometry;
+use crate::ib::capsule::CouplingScheme;
+use crate::ib::implicit::ImplicitSettings;
+use crate::flow::solver::TimeScheme;
 pub use schema::CaseFile;
 use std::path::Path;
 
@@ -104,8 +107,10 @@ pub struct Case {
     pub capsule: Option<CapsuleParams>,
     /// Transient runs start from rest (true) or from the steady single-phase flow.
     pub start_rest: bool,
-    /// `time.membrane_update = "semi-implicit"` (true) or `"explicit"` (false, default).
-    pub membrane_semi_implicit: bool,
+    /// `time.membrane_update`: "explicit" (default), "semi-implicit" or "implicit".
+    pub membrane_update: CouplingScheme,
+    /// `time.scheme`: "backward_euler" (default) or "bdf2".
+    pub time_scheme: TimeScheme,
     /// `time.membrane_iterations` (1..=20, default 1).
     pub membrane_iterations: usize,
     /// `time.max_steps`: the step budget (attempts, retries included); None = unlimited.
@@ -165,6 +170,10 @@ pub struct Numerics {
     /// `numerics.reject_displacement`: an adaptive run retries a step in which a membrane point
     /// moved farther than this many element sizes.
     pub reject_displacement: f64,
+    /// `numerics.implicit_tolerance`, `numerics.implicit_max_iterations`,
+    /// `numerics.implicit_krylov_rtol`: the implicit coupling's Newton–Krylov solve.
+    #[serde(flatten)]
+    pub implicit: ImplicitSettings,
 }
 
 impl Default for Numerics {
@@ -185,6 +194,7 @@ impl Default for Numerics {
             error_dt_floor: 1.0 / 16.0,
             semi_implicit_reach: 16.0,
             reject_displacement: 2.0,
+            implicit: ImplicitSettings::default(),
         }
     }
 }
@@ -212,10 +222,9 @@ impl Case {
     pub fn adaptive(&self) -> bool {
         self.error_control.is_some() || self.file.time.as_ref().and_then(|t| t.adaptive).unwrap_or(false)
     }
-    /// Semi-implicit membrane update (`time.membrane_update = "semi-implicit"`; default
-    /// "explicit").
+    /// Semi-implicit membrane update (`time.membrane_update = "semi-implicit"`).
     pub fn membrane_semi_implicit(&self) -> bool {
-        self.membrane_semi_implicit
+        self.membrane_update == CouplingScheme::SemiImplicit
     }
     /// Whether a transient run starts from rest (otherwise from the steady single-phase flow).
     pub fn start_from_rest(&self) -> bool {
@@ -377,7 +386,8 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         time: validate_time_axis(file.time.as_ref())?,
         capsule: None,
         start_rest: true,
-        membrane_semi_implicit: false,
+        membrane_update: CouplingScheme::Explicit,
+        time_scheme: TimeScheme::BackwardEuler,
         membrane_iterations: 1,
         max_steps: None,
         max_wall: None,
@@ -552,13 +562,26 @@ fn validate_time_policy(case: &mut Case, time: Option<&schema::TimeSection>) -> 
         Some("steady") => false,
         Some(other) => return input(format!("time.start = {other:?}: allowed are \"rest\" and \"steady\"")),
     };
-    case.membrane_semi_implicit = match time.and_then(|t| t.membrane_update.as_deref()) {
-        Some("semi-implicit") => true,
-        None | Some("explicit") => false,
+    case.membrane_update = match time.and_then(|t| t.membrane_update.as_deref()) {
+        Some("semi-implicit") => CouplingScheme::SemiImplicit,
+        Some("implicit") => CouplingScheme::Implicit,
+        None | Some("explicit") => CouplingScheme::Explicit,
         Some(other) => {
-            return input(format!("time.membrane_update = {other:?}: allowed are \"explicit\" and \"semi-implicit\""))
+            return input(format!("time.membrane_update = {other:?}: allowed are \"explicit\", \"semi-implicit\" and \"implicit\""))
         }
     };
+    case.time_scheme = match time.and_then(|t| t.scheme.as_deref()) {
+        None | Some("backward_euler") => TimeScheme::BackwardEuler,
+        Some("bdf2") => TimeScheme::Bdf2,
+        Some(other) => return input(format!("time.scheme = {other:?}: allowed are \"backward_euler\" and \"bdf2\"")),
+    };
+    let stiff = case.capsule.as_ref().is_some_and(|c| c.shear_modulus > 0.0);
+    if case.time_scheme == TimeScheme::Bdf2 && stiff && case.membrane_update != CouplingScheme::Implicit {
+        return input(format!(
+            "time.scheme = \"bdf2\" with time.membrane_update = {:?}: that update is first order in time; allowed with a capsule is time.membrane_update = \"implicit\"",
+            case.membrane_update.name()
+        ));
+    }
     case.membrane_iterations = match time.and_then(|t| t.membrane_iterations) {
         None => 1,
         Some(k) if (1..=20).contains(&k) => k as usize,
@@ -644,6 +667,11 @@ fn validate_numerics(n: &schema::NumericsSection) -> Result<Numerics> {
         error_dt_floor: real("error_dt_floor", n.error_dt_floor, d.error_dt_floor, 0.0, 1.0)?,
         semi_implicit_reach: real("semi_implicit_reach", n.semi_implicit_reach, d.semi_implicit_reach, 0.0, 1e6)?,
         reject_displacement: real("reject_displacement", n.reject_displacement, d.reject_displacement, 0.0, 1e6)?,
+        implicit: ImplicitSettings {
+            tolerance: real("implicit_tolerance", n.implicit_tolerance, d.implicit.tolerance, 0.0, 1.0)?,
+            max_iterations: count("implicit_max_iterations", n.implicit_max_iterations, d.implicit.max_iterations, 1, 1000)?,
+            krylov_rtol: real("implicit_krylov_rtol", n.implicit_krylov_rtol, d.implicit.krylov_rtol, 0.0, 1.0)?,
+        },
     })
 }
 
@@ -890,9 +918,9 @@ pub fn warnings(case: &Case) -> Vec<String> {
             case.numerics.split_fraction
         ));
     }
-    if stiff && case.scene == Scene::ConstrictedCapillary && case.membrane_semi_implicit && case.membrane_iterations == 1 {
+    if stiff && case.scene == Scene::ConstrictedCapillary && case.membrane_semi_implicit() && case.membrane_iterations == 1 {
         out.push(format!(
-            "time.membrane_iterations = 1: a stiff capsule (Ca_s = {}) in the constricted capillary outgrows the linearised semi-implicit update in the throat (the membrane crosses itself or leaves the fluid there): give time.membrane_iterations = 5",
+            "time.membrane_iterations = 1: a stiff capsule (Ca_s = {}) in the constricted capillary outgrows the linearised semi-implicit update in the throat (the membrane crosses itself or leaves the fluid there): give time.membrane_update = \"implicit\" (Δt bounded by accuracy only), or time.membrane_iterations = 5",
             c.ca_s
         ));
     }

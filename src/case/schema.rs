@@ -142,11 +142,18 @@ pub struct TimeSection {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_displacement: Option<f64>,
     /// Membrane update: "explicit" (default; RK4 in the frozen velocity field, the thesis's
-    /// scheme, stable only for Δt below the explicit-coupling limit) or "semi-implicit" (the
-    /// same RK4 followed by an implicit correction for the membrane stiffness, see
-    /// `membrane::stiffness`; stiff capsules at the thesis Δt).
+    /// scheme, stable only for Δt below the explicit-coupling limit), "semi-implicit" (the
+    /// same RK4 followed by an implicit correction for the membrane stiffness with a model
+    /// mobility, see `membrane::stiffness`; stiff capsules at the thesis Δt) or "implicit"
+    /// (the new positions solved with the fluid their forces drive, see `ib::implicit`; Δt
+    /// bounded by accuracy only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub membrane_update: Option<String>,
+    /// Time scheme of the fluid and (with the implicit coupling) the membrane:
+    /// "backward_euler" (default, first order) or "bdf2" (variable-step BDF2, second order;
+    /// a capsule needs time.membrane_update = "implicit").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scheme: Option<String>,
     /// Newton iterations of the semi-implicit update (default 1, the linearly implicit update;
     /// more for very stiff membranes, up to 20).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -261,4 +268,15 @@ pub struct NumericsSection {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub semi_implicit_reach: Option<f64>,
     pub reject_displacement: Option<f64>,
+    /// Implicit coupling: the membrane Newton solve stops when the RMS of its residual is below
+    /// this fraction of the mean segment length (default 1e-4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub implicit_tolerance: Option<f64>,
+    /// Implicit coupling: Newton iterations before the step fails and is retried (default 20).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub implicit_max_iterations: Option<i64>,
+    /// Implicit coupling: relative tolerance of each GMRES solve of the Newton iteration
+    /// (default 1e-3; PETSc options `-membrane_ksp_*`, `-membrane_snes_*` override).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub implicit_krylov_rtol: Option<f64>,
 }

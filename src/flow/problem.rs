@@ -211,6 +211,31 @@ impl FluidProblem {
         std::array::from_fn(|i| total[i])
     }
 
+    /// b = S g: the point forces `list` ([`crate::ib::coupling::point_force_list`]) spread
+    /// onto the momentum dofs as the residual adds them (eq. 4-8), zero on Dirichlet rows:
+    /// the change of the residual when those forces are added. Collective.
+    pub fn spread(&mut self, list: &[(usize, [f64; 9], [f64; 2])], b: &mut Vector) -> crate::petsc::Result<()> {
+        let elements = &self.elements;
+        self.r_work.write_local_form(|rl| {
+            rl.fill(0.0);
+            for (e, phi, g) in list {
+                let local = &elements[*e].local;
+                for k in 0..9 {
+                    rl[local[2 * k]] += phi[k] * g[0];
+                    rl[local[2 * k + 1]] += phi[k] * g[1];
+                }
+            }
+        })?;
+        self.r_work.ghost_add_reverse()?;
+        b.copy_from(&self.r_work)?;
+        let dirichlet = &self.dirichlet;
+        b.write(|ba| {
+            for &(k, _) in dirichlet {
+                ba[k] = 0.0;
+            }
+        })
+    }
+
     /// Set the previous time level for the backward-Euler term.
     pub fn set_old_state(&mut self, x: &Vector) -> crate::petsc::Result<()> {
         self.u_old.copy_from(x)?;

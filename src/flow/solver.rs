@@ -10,7 +10,7 @@
 
 use super::bc::BoundaryConditions;
 use super::problem::FluidProblem;
-use crate::error::{Error, Result};
+use crate::error::{Error, FailureKind, Result};
 use crate::fem::geometry::Geometry;
 use crate::fem::kernels::FluidParams;
 use crate::mesh::{DofLayout, StructuredMesh};
@@ -38,6 +38,11 @@ pub struct FlowSolver {
     pub linear_solves: usize,
     x_prev: Vector,
     work: Vector,
+    /// The right-hand side of [`FlowSolver::force_response`] (made at its first use).
+    rhs: Option<Vector>,
+    /// The time scheme, and the BDF2 step just begun: (α0, α1, α2) (None: backward Euler).
+    scheme: TimeScheme,
+    step_coefficients: Option<[f64; 3]>,
     dt_prev: Option<f64>,
     /// ‖R‖ of the impulsively started flow (Dirichlet values, zero interior): the scale of the
     /// absolute Newton tolerance.
@@ -46,6 +51,23 @@ pub struct FlowSolver {
     refresh_after: usize,
     /// Absolute tolerances of steady solves and of time steps; None when `-snes_atol` was given.
     atol: Option<(f64, f64)>,
+}
+
+/// The time discretisation of a transient step (`time.scheme`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TimeScheme {
+    /// Backward Euler, first order (the thesis's, section 4.3).
+    #[default]
+    BackwardEuler,
+    /// Variable-step BDF2, second order: backward Euler for a step without history.
+    Bdf2,
+}
+
+/// The coefficients (α0, α1, α2) of variable-step BDF2 for the step ratio ω = Δt_{n+1}/Δt_n:
+/// y' (t_{n+1}) ≈ [α0 y_{n+1} + α1 y_n + α2 y_{n−1}] / Δt_{n+1}, exact for quadratics, with
+/// α0 = (1 + 2ω)/(1 + ω), α1 = −(1 + ω), α2 = ω²/(1 + ω).
+pub fn bdf2_coefficients(omega: f64) -> [f64; 3] {
+    [(1.0 + 2.0 * omega) / (1.0 + omega), -(1.0 + omega), omega * omega / (1.0 + omega)]
 }
 
 /// Options for the nonlinear solver.
@@ -57,6 +79,7 @@ pub struct SolverOptions {
     pub step_tolerance: f64,
     pub reuse_jacobian: bool,
     pub refresh_after: usize,
+    pub scheme: TimeScheme,
 }
 
 /// Owned velocity dofs of `layout`'s rank (they come first in its range) and the first
@@ -140,7 +163,7 @@ impl FlowSolver {
         let atol = if petsc.has_option("-snes_atol") { None } else { Some((atol_steady, atol_step)) };
         let x_prev = x.duplicate()?;
         let work = x.duplicate()?;
-        Ok(FlowSolver { snes, x, linear_solves: 0, x_prev, work, dt_prev: None, reference_norm, refresh_after: opts.refresh_after, atol })
+        Ok(FlowSolver { snes, x, linear_solves: 0, x_prev, work, rhs: None, scheme: opts.scheme, step_coefficients: None, dt_prev: None, reference_norm, refresh_after: opts.refresh_after, atol })
     }
 
     pub fn problem(&self) -> &FluidProblem {
@@ -181,12 +204,85 @@ impl FlowSolver {
         self.snes.problem_mut().jacobian.valid = false;
         let (rep, step) = out?;
         if !rep.converged {
-            return Err(Error::Solve(format!(
+            return Err(Error::Failed(FailureKind::NewtonDiverged, format!(
                 "steady Newton solve did not converge: {} after {} iterations, ‖R‖ = {:.3e}",
                 rep.reason_name, rep.iterations, rep.residual_norm
             )));
         }
         Ok(step)
+    }
+
+    /// y = A⁻¹ S g: the fluid's response to the extra point forces `list` through the kept
+    /// Jacobian A of the last Newton iteration (one back-solve with the default LU); the
+    /// velocity of the state changes by −y when the forces are added.
+    pub fn force_response(&mut self, list: &[(usize, [f64; 9], [f64; 2])], y: &mut Vector) -> Result<()> {
+        let mut b = std::mem::replace(&mut self.rhs, None).map_or_else(|| self.x.duplicate(), Ok)?;
+        self.snes.problem_mut().spread(list, &mut b)?;
+        let its = self.snes.linear_solve(&b, y);
+        self.rhs = Some(b);
+        self.linear_solves += its? as usize;
+        Ok(())
+    }
+
+    /// Solve the current step again from the current state (set by the caller, e.g. u⁰
+    /// corrected for changed point forces) with the current point forces, keeping the step's
+    /// old state and the predictor history; on failure the state is left at u_k.
+    pub fn resolve_step(&mut self) -> Result<StepReport> {
+        let (rep, step) = self.solve_from("resolve")?;
+        if !rep.converged {
+            self.x.copy_from(&self.x_prev)?;
+            return Err(Error::Failed(FailureKind::NewtonDiverged, format!(
+                "the fluid solve with the implicit update's forces did not converge: {} after {} iterations, ‖R‖ = {:.3e}",
+                rep.reason_name, rep.iterations, rep.residual_norm
+            )));
+        }
+        if step.newton_its as usize >= self.refresh_after {
+            self.snes.problem_mut().jacobian.valid = false;
+        }
+        Ok(step)
+    }
+
+    /// The time term of the step from u_k (= `x`) with size `dt`: backward Euler
+    /// ρ (u − u_k)/Δt, or BDF2 (with a previous step) ρ [α0 u + α1 u_k + α2 u_{k−1}]/Δt written
+    /// as ρ (α0/Δt) (u − u*) with u* = −(α1 u_k + α2 u_{k−1})/α0, so the element kernels are
+    /// those of backward Euler. Sets u* as the problem's old state; returns the factor of the
+    /// time term (1/Δt or α0/Δt).
+    fn set_time_term(&mut self, dt: f64) -> Result<f64> {
+        self.step_coefficients = match (self.scheme, self.dt_prev) {
+            (TimeScheme::Bdf2, Some(d)) => Some(bdf2_coefficients(dt / d)),
+            _ => None,
+        };
+        let Some([a0, a1, a2]) = self.step_coefficients else {
+            self.snes.problem_mut().set_old_state(&self.x)?;
+            return Ok(1.0 / dt);
+        };
+        self.work.copy_from(&self.x)?;
+        self.work.scale(-a1 / a0)?;
+        self.work.axpy(-a2 / a0, &self.x_prev)?;
+        self.snes.problem_mut().set_old_state(&self.work)?;
+        Ok(a0 / dt)
+    }
+
+    /// The BDF2 coefficients (α0, α1, α2) of the step just taken; None for a backward-Euler
+    /// step (the scheme, or a BDF2 run's first step and the step after a retry or restart).
+    pub fn step_coefficients(&self) -> Option<[f64; 3]> {
+        self.step_coefficients
+    }
+
+    /// The time scheme of the steps.
+    pub fn scheme(&self) -> TimeScheme {
+        self.scheme
+    }
+
+    /// Δt of the last step, None when the next step has no history (the first, after a retry
+    /// or a restart of the history).
+    pub fn last_step(&self) -> Option<f64> {
+        self.dt_prev
+    }
+
+    /// The previous state u_{k−1} (valid between steps: the state before the last step).
+    pub fn previous_state(&self) -> &Vector {
+        &self.x_prev
     }
 
     /// Forget the previous state (the next step's predictor is u_k itself).
@@ -239,14 +335,14 @@ impl FlowSolver {
     /// linear extrapolation (eq. 4-16), then Newton. A step that fails with a kept Jacobian is
     /// retried once with a fresh one; on final failure the state is left at u_k.
     pub fn step(&mut self, dt: f64) -> Result<StepReport> {
-        self.snes.problem_mut().set_old_state(&self.x)?;
+        let inv_dt = self.set_time_term(dt)?;
         if let Some((_, a)) = self.atol {
             self.snes.set_abs_tolerance(a)?;
         }
         {
             let p = self.snes.problem_mut();
-            if p.inv_dt != Some(1.0 / dt) {
-                p.inv_dt = Some(1.0 / dt);
+            if p.inv_dt != Some(inv_dt) {
+                p.inv_dt = Some(inv_dt);
                 p.jacobian.valid = false;
             }
         }
@@ -274,7 +370,7 @@ impl FlowSolver {
         }
         if !rep.converged {
             self.x.copy_from(&self.x_prev)?;
-            return Err(Error::Solve(format!(
+            return Err(Error::Failed(FailureKind::NewtonDiverged, format!(
                 "Newton did not converge: {} after {} iterations, ‖R‖ = {:.3e}",
                 rep.reason_name, rep.iterations, rep.residual_norm
             )));

@@ -3,7 +3,7 @@
 //! correction, remeshing, fold repair and the area/volume correction, in that order.
 
 use super::{coupling, Locator};
-use crate::error::{Error, Result};
+use crate::error::{Error, FailureKind, Result};
 use crate::flow::problem::LocalField;
 use crate::flow::FluidProblem;
 use crate::membrane::folds::{first_crossing, repair_axis_folds, repair_folds};
@@ -37,6 +37,30 @@ impl Default for MembraneNumerics {
     }
 }
 
+/// How a step couples the membrane force to the fluid (`time.membrane_update`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CouplingScheme {
+    /// The thesis's: the fluid sees G(X_k), the membrane is advected in the new velocity;
+    /// stable below [`CapsuleStage::stability_limit`].
+    Explicit,
+    /// Explicit, then the correction X = X* + Δt M [f(X) − f(X_k)] with the model mobility M
+    /// ([`crate::membrane::stiffness`]); Δt bounded by `numerics.semi_implicit_reach` limits.
+    SemiImplicit,
+    /// X solved with the fluid that G(X) drives ([`super::implicit`]); Δt bounded by accuracy.
+    Implicit,
+}
+
+impl CouplingScheme {
+    /// The case-file name.
+    pub fn name(self) -> &'static str {
+        match self {
+            CouplingScheme::Explicit => "explicit",
+            CouplingScheme::SemiImplicit => "semi-implicit",
+            CouplingScheme::Implicit => "implicit",
+        }
+    }
+}
+
 /// What the membrane stages of one step did.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct MembraneReport {
@@ -47,6 +71,8 @@ pub struct MembraneReport {
     pub folds: usize,
     /// Largest displacement of a membrane point over the step, in sizes of its element.
     pub displacement: f64,
+    /// The implicit update's solver counts (zero for the other schemes).
+    pub implicit: super::implicit::ImplicitReport,
 }
 
 /// The capsule: its membrane, force terms, and the policy of the membrane stages.
@@ -58,9 +84,13 @@ pub struct CapsuleStage {
     pub target: f64,
     pub volume_correction: bool,
     pub numerics: MembraneNumerics,
-    /// Semi-implicit membrane update (see [`crate::membrane::stiffness`]); false (default):
-    /// the thesis's explicit update, stable below [`CapsuleStage::stability_limit`].
-    pub semi_implicit: bool,
+    /// How the membrane force is coupled to the fluid step (`time.membrane_update`).
+    pub coupling: CouplingScheme,
+    /// The solver settings of the implicit coupling.
+    pub implicit: super::implicit::ImplicitSettings,
+    /// X_{n−1}, the points before the last step, for a BDF2 step of the implicit coupling;
+    /// None after a step that changed the points (remeshing, folds cut) and at the start.
+    pub history: Option<Vec<[f64; 2]>>,
     /// Newton iterations of the semi-implicit update (1: linearly implicit).
     pub membrane_iterations: usize,
 }
@@ -76,7 +106,9 @@ impl CapsuleStage {
             target,
             volume_correction,
             numerics: MembraneNumerics::default(),
-            semi_implicit: false,
+            coupling: CouplingScheme::Explicit,
+            implicit: Default::default(),
+            history: None,
             membrane_iterations: 1,
         }
     }
@@ -138,19 +170,8 @@ impl CapsuleStage {
         let x0 = self.membrane.points.clone();
         let k1 = coupling::velocities(comm, problem, field, locs0)?;
         let half = self.membrane.topology == Topology::OpenHalf;
-        // an RK4 stage of a point next to a pole may land just across the symmetry axis: its
-        // velocity there is the mirror image of the velocity at (x, −y)
-        let vel = |pts: &[[f64; 2]]| -> Result<Vec<[f64; 2]>> {
-            let mirrored: Vec<[f64; 2]> = pts.iter().map(|p| if half { [p[0], p[1].abs()] } else { *p }).collect();
-            let locs = coupling::locate_all(locator, &mirrored)?;
-            let mut v = coupling::velocities(comm, problem, field, &locs)?;
-            for (u, p) in v.iter_mut().zip(pts) {
-                if half && p[1] < 0.0 {
-                    u[1] = -u[1];
-                }
-            }
-            Ok(v)
-        };
+        // an RK4 stage of a point next to a pole may land just across the symmetry axis
+        let vel = |pts: &[[f64; 2]]| coupling::velocities_at(comm, locator, (problem, field), pts, half);
         let shifted = |k: &[[f64; 2]], a: f64| -> Vec<[f64; 2]> {
             x0.iter().zip(k).map(|(p, v)| [p[0] + a * v[0], p[1] + a * v[1]]).collect()
         };
@@ -162,7 +183,7 @@ impl CapsuleStage {
                 p[c] = x0[k][c] + dt / 6.0 * (k1[k][c] + 2.0 * k2[k][c] + 2.0 * k3[k][c] + k4[k][c]);
             }
             if !p[0].is_finite() || !p[1].is_finite() {
-                return Err(Error::Solve(format!("membrane point {k} is not finite after advection")));
+                return Err(Error::Failed(FailureKind::NotFinite, format!("membrane point {k} is not finite after advection")));
             }
         }
         if self.membrane.topology == Topology::OpenHalf {
@@ -195,10 +216,17 @@ impl CapsuleStage {
     ) -> Result<MembraneReport> {
         let before = self.membrane.points.clone();
         self.advect(comm, locator, flow, dt, locs)?;
-        if self.semi_implicit && self.is_stiff() {
+        if self.coupling == CouplingScheme::SemiImplicit && self.is_stiff() {
             self.semi_implicit_update(dt, viscosity, g_old)?;
         }
-        let displacement = self.displacement(mesh, &before, locs);
+        self.finish_step(mesh, locator, &before, locs)
+    }
+
+    /// The membrane stages after the position update: the correction, remeshing, fold
+    /// repair, the correction again and the axis folds (see [`CapsuleStage::after_fluid_step`]).
+    /// `before` = X_k at `locs`.
+    pub fn finish_step(&mut self, mesh: &StructuredMesh, locator: &Locator, before: &[[f64; 2]], locs: &[super::Location]) -> Result<MembraneReport> {
+        let displacement = self.displacement(mesh, before, locs);
         let mut volume_shift = self.correct();
         let remesh = self.remesh(mesh, locator);
         let mut folds = self.repair_folds()?;
@@ -207,7 +235,10 @@ impl CapsuleStage {
         // where the next step would find it outside the fluid (the stiff capillary points of
         // Table 5.3 failed so, past the throat)
         folds += self.repair_axis()?;
-        Ok(MembraneReport { volume_shift, remesh, folds, displacement })
+        // a point the update or the correction carried through the wall fails this step (an
+        // adaptive run retries it at half the Δt), not the next one, which would start from it
+        coupling::locate_all(locator, &self.membrane.points)?;
+        Ok(MembraneReport { volume_shift, remesh, folds, displacement, ..Default::default() })
     }
 
     /// max_k |X_k − before_k| / h_k, h_k the smaller side of the element `locs[k]` the point
@@ -268,7 +299,7 @@ impl CapsuleStage {
                 x[1] += delta[2 * p + 1];
             }
             if self.membrane.points.iter().any(|x| !x[0].is_finite() || !x[1].is_finite()) {
-                return Err(Error::Solve("membrane point not finite after the semi-implicit update".into()));
+                return Err(Error::Failed(FailureKind::NotFinite, "membrane point not finite after the semi-implicit update".into()));
             }
         }
         Ok(())
@@ -297,7 +328,7 @@ impl CapsuleStage {
     pub fn repair_folds(&mut self) -> Result<usize> {
         let axis = self.repair_axis()?;
         let inner = repair_folds(&mut self.membrane, self.numerics.max_fold, first_crossing).map_err(|u| {
-            Error::Solve(format!(
+            Error::Failed(FailureKind::MembraneCrossed, format!(
                 "the membrane crosses itself: segments {} and {} near ({:.6e}, {:.6e}) m",
                 u.i, u.j, u.at[0], u.at[1]
             ))
@@ -309,7 +340,7 @@ impl CapsuleStage {
     /// `numerics.max_fold` points from a pole is a solver failure.
     fn repair_axis(&mut self) -> Result<usize> {
         repair_axis_folds(&mut self.membrane, self.numerics.max_fold).map_err(|u| {
-            Error::Solve(format!(
+            Error::Failed(FailureKind::AxisFold, format!(
                 "membrane point {} at ({:.6e}, {:.6e}) m crossed the symmetry axis farther than numerics.max_fold = {} points from a pole",
                 u.j, u.at[0], u.at[1], self.numerics.max_fold
             ))

@@ -3,7 +3,7 @@
 //! point is evaluated by the rank owning its element and shared with one reduction.
 
 use super::{interpolate, Location, Locator};
-use crate::error::{Error, Result};
+use crate::error::{Error, FailureKind, Result};
 use crate::flow::post::reduce_sum;
 use crate::flow::problem::{FluidProblem, LocalField};
 use mpi::topology::SimpleCommunicator;
@@ -15,7 +15,7 @@ pub fn locate_all(locator: &Locator, points: &[[f64; 2]]) -> Result<Vec<Location
         .enumerate()
         .map(|(k, x)| {
             locator.locate(*x).ok_or_else(|| {
-                Error::Solve(format!(
+                Error::Failed(FailureKind::LeftFluid, format!(
                     "membrane point {k} at ({:e}, {:e}) m left the fluid domain",
                     x[0], x[1]
                 ))
@@ -24,14 +24,39 @@ pub fn locate_all(locator: &Locator, points: &[[f64; 2]]) -> Result<Vec<Location
         .collect()
 }
 
-/// Hand the point forces G_k (eq. 4-8) of points in owned elements to the fluid residual.
-pub fn set_point_forces(problem: &mut FluidProblem, locs: &[Location], forces: &[[f64; 2]]) {
-    let list: Vec<(usize, [f64; 9], [f64; 2])> = locs
-        .iter()
+/// The point forces G_k (eq. 4-8) of points in this rank's elements as (element, basis values
+/// at the point, G_k): what the spreading adds to the momentum residual.
+pub fn point_force_list(problem: &FluidProblem, locs: &[Location], forces: &[[f64; 2]]) -> Vec<(usize, [f64; 9], [f64; 2])> {
+    locs.iter()
         .zip(forces)
         .filter_map(|(l, g)| problem.owned_element(l.ex, l.ey).map(|e| (e, l.basis(), *g)))
-        .collect();
-    problem.point_forces = list;
+        .collect()
+}
+
+/// Hand the point forces G_k (eq. 4-8) of points in owned elements to the fluid residual.
+pub fn set_point_forces(problem: &mut FluidProblem, locs: &[Location], forces: &[[f64; 2]]) {
+    problem.point_forces = point_force_list(problem, locs, forces);
+}
+
+/// Velocity of the state `field` at `points`, on every rank. Collective. With `mirrored`
+/// (a half domain over a symmetry line y = 0) a point just across the line takes the mirror
+/// image of the velocity at (x, −y): an update may carry a point next to a pole there.
+pub fn velocities_at(
+    comm: &SimpleCommunicator,
+    locator: &Locator,
+    (problem, field): (&FluidProblem, &LocalField),
+    points: &[[f64; 2]],
+    mirrored: bool,
+) -> Result<Vec<[f64; 2]>> {
+    let image: Vec<[f64; 2]> = points.iter().map(|p| if mirrored { [p[0], p[1].abs()] } else { *p }).collect();
+    let locs = locate_all(locator, &image)?;
+    let mut v = velocities(comm, problem, field, &locs)?;
+    for (u, p) in v.iter_mut().zip(points) {
+        if mirrored && p[1] < 0.0 {
+            u[1] = -u[1];
+        }
+    }
+    Ok(v)
 }
 
 /// Velocity of the state `x` at every located point, on every rank. Collective.

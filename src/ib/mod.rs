@@ -11,6 +11,7 @@
 
 pub mod capsule;
 pub mod coupling;
+pub mod implicit;
 
 use crate::fem::geometry::inverse_map;
 use crate::fem::q2;

@@ -17,6 +17,11 @@ impl Matrix {
         Matrix { raw, owned: false }
     }
 
+    /// Take ownership of `raw` (destroyed on drop).
+    pub(crate) fn owned(raw: sys::Mat) -> Matrix {
+        Matrix { raw, owned: true }
+    }
+
     /// The raw PETSc handle (still owned by `self`).
     pub fn as_raw(&self) -> sys::Mat {
         self.raw

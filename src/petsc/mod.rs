@@ -11,6 +11,7 @@ mod is;
 mod ksp;
 pub mod log;
 mod matrix;
+mod shell;
 mod snes;
 mod vector;
 
@@ -21,6 +22,7 @@ pub use error::{PetscError, Result};
 pub use is::IndexSet;
 pub use ksp::Ksp;
 pub use matrix::Matrix;
+pub use shell::ShellProblem;
 pub use snes::{NonlinearProblem, Snes, SolveReport};
 pub use vector::Vector;
 

@@ -43,20 +43,20 @@ pub trait NonlinearProblem {
     fn jacobian(&mut self, x: &Vector, j: &mut Matrix) -> std::result::Result<bool, String>;
 }
 
-struct Context<P> {
-    problem: P,
-    residual_evaluations: usize,
-    jacobian_evaluations: usize,
-    jacobian_assemblies: usize,
+pub(super) struct Context<P> {
+    pub(super) problem: P,
+    pub(super) residual_evaluations: usize,
+    pub(super) jacobian_evaluations: usize,
+    pub(super) jacobian_assemblies: usize,
 }
 
 /// A PETSc `SNES` owning its problem, Jacobian matrix and residual work vector.
 pub struct Snes<P: NonlinearProblem> {
-    raw: sys::SNES,
+    pub(super) raw: sys::SNES,
     /// From `Box::into_raw`: a stable address handed to PETSc as the callback context.
-    ctx: *mut Context<P>,
-    jacobian: Matrix,
-    _residual: Vector,
+    pub(super) ctx: *mut Context<P>,
+    pub(super) jacobian: Matrix,
+    pub(super) _residual: Vector,
 }
 
 fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
@@ -69,7 +69,7 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
     }
 }
 
-fn callback_result<T>(
+pub(super) fn callback_result<T>(
     what: &str,
     out: std::thread::Result<std::result::Result<T, String>>,
 ) -> std::result::Result<T, sys::PetscErrorCode> {
@@ -86,7 +86,7 @@ fn callback_result<T>(
     }
 }
 
-unsafe extern "C" fn residual_callback<P: NonlinearProblem>(
+pub(super) unsafe extern "C" fn residual_callback<P: NonlinearProblem>(
     _snes: sys::SNES,
     x: sys::Vec,
     f: sys::Vec,
@@ -105,7 +105,7 @@ unsafe extern "C" fn residual_callback<P: NonlinearProblem>(
     }
 }
 
-unsafe extern "C" fn jacobian_callback<P: NonlinearProblem>(
+pub(super) unsafe extern "C" fn jacobian_callback<P: NonlinearProblem>(
     _snes: sys::SNES,
     x: sys::Vec,
     a: sys::Mat,
@@ -317,6 +317,22 @@ impl<P: NonlinearProblem> Snes<P> {
         // SAFETY: valid PC.
         check(unsafe { sys::PCSetFromOptions(pc) })?;
         Ok(true)
+    }
+
+    /// One linear solve `J y = b` with the KSP of the last Newton iteration, i.e. with the
+    /// kept factorisation of the last assembled Jacobian (a back-solve with the default LU);
+    /// returns the KSP iterations (1 for preonly).
+    pub fn linear_solve(&mut self, b: &Vector, y: &mut Vector) -> Result<i32> {
+        let mut ksp: sys::KSP = std::ptr::null_mut();
+        let mut its = 0;
+        // SAFETY: valid SNES and vectors; the KSP is borrowed from the SNES and was set up by
+        // its last solve (a KSP never set up is set up here, from the current Jacobian).
+        unsafe {
+            check(sys::SNESGetKSP(self.raw, &mut ksp))?;
+            check(sys::KSPSolve(ksp, b.as_raw(), y.as_raw()))?;
+            check(sys::KSPGetIterationNumber(ksp, &mut its))?;
+        }
+        Ok(its.max(1))
     }
 
     /// State of the LU factor matrix (`None` before the first factorisation or

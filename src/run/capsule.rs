@@ -55,7 +55,8 @@ pub fn build_capsule(case: &Case) -> Option<CapsuleStage> {
         stability_factor: n.stability_factor,
         contact_fade: n.contact_fade,
     };
-    stage.semi_implicit = case.membrane_semi_implicit();
+    stage.coupling = case.membrane_update;
+    stage.implicit = case.numerics.implicit;
     stage.membrane_iterations = case.membrane_iterations;
     Some(stage)
 }
@@ -75,6 +76,8 @@ pub fn restore_capsule(case: &Case, c: &Checkpoint) -> Result<Option<CapsuleStag
         return Err(bad("segment counts"));
     }
     stage.target = c.meta["capsule_target"].as_f64().ok_or_else(|| bad("target volume"))?;
+    // X_{n−1} of a BDF2 run's membrane, where the interrupted run had one
+    stage.history = c.array("membrane_history").map(|h| h.chunks(2).map(|p| [p[0], p[1]]).collect());
     Ok(Some(stage))
 }
 
@@ -90,7 +93,7 @@ pub fn capsule_summary(case: &Case, c: &CapsuleStage, s: &mut Summary) {
     s.t0 = Some(t0);
     s.laplace_jump = Some(factor * t0 * p.thickness / a);
     s.volume_correction = Some(if c.volume_correction { "on" } else { "off" }.into());
-    s.membrane_update = Some(if case.membrane_semi_implicit() { "semi-implicit" } else { "explicit" }.into());
+    s.membrane_update = Some(case.membrane_update.name().into());
     s.membrane_points_initial = Some(c.membrane.n_points());
     s.tension_field = Some(c.forces.elastic.tension_field);
     if let Some(b) = &c.forces.bending {

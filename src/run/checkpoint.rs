@@ -57,6 +57,9 @@ pub fn write(petsc: &Petsc, out: &Path, layout: &DofLayout, solver: &FlowSolver,
             arrays.push(("membrane_points".into(), m.points.iter().flat_map(|p| [p[0], p[1]]).collect()));
             arrays.push(("membrane_ref_length".into(), m.ref_length.clone()));
             arrays.push(("membrane_ref_radius".into(), m.ref_radius.clone()));
+            if let Some(h) = &c.history {
+                arrays.push(("membrane_history".into(), h.iter().flat_map(|p| [p[0], p[1]]).collect()));
+            }
             meta["capsule_target"] = json!(c.target);
         }
         crate::output::write_checkpoint(&out.join("checkpoint.h5"), &Checkpoint { meta, arrays })?;

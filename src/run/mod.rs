@@ -63,6 +63,7 @@ pub fn setup(petsc: &Petsc, case: &Case) -> Result<Setup> {
         step_tolerance: case.step_tolerance,
         reuse_jacobian: case.reuse_jacobian,
         refresh_after: case.refresh_after,
+        scheme: case.time_scheme,
     };
     let solver = FlowSolver::new(petsc, &mesh, layout, case.geometry, fluid_params(case), &bc, None, opts)?;
     Ok(Setup { mesh, bc, solver, setup_s: t.elapsed().as_secs_f64() })
@@ -205,6 +206,9 @@ fn summarise(petsc: &Petsc, out: &Path, s: &Setup, summary: &mut Summary, t_run:
     summary.converged = outcome.is_ok();
     if let Err(e) = &outcome {
         summary.failure.get_or_insert_with(|| e.to_string());
+        if summary.failure_kind.is_none() {
+            summary.failure_kind = e.kind_name().map(String::from);
+        }
     }
     let st = &s.solver.problem().stats;
     summary.jacobian_assemblies = Some(st.jacobians);

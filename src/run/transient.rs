@@ -7,7 +7,7 @@ use super::observers::{Checkpoints, Fields, Progress, Series, StepObserver, Step
 use super::tracker::Tracker;
 use super::{post_capsule, Setup};
 use crate::case::{Case, Scene};
-use crate::error::{Error, Result};
+use crate::error::{Error, FailureKind, Result};
 use crate::flow::post;
 use crate::ib::capsule::CapsuleStage;
 use crate::output::{Checkpoint, SeriesRow, Summary};
@@ -34,6 +34,7 @@ fn time_control(case: &Case) -> TimeControl {
         semi_implicit_reach: case.numerics.semi_implicit_reach,
         reject_displacement: case.numerics.reject_displacement,
         passage_end_x: (case.end_after_passage && case.scene != Scene::ShearBox).then_some(0.75 * case.length),
+        order: if case.time_scheme == crate::flow::solver::TimeScheme::Bdf2 { 2 } else { 1 },
     }
 }
 
@@ -54,9 +55,9 @@ fn fresh_start(petsc: &Petsc, case: &Case, s: &mut Setup, summary: &mut Summary,
     if let Some(c) = capsule.as_ref() {
         let est = c.stability_limit(case.viscosity);
         summary.dt_stability_estimate = Some(est);
-        if petsc.rank() == 0 && ctl.dt > est && !c.semi_implicit {
+        if petsc.rank() == 0 && ctl.dt > est && c.coupling == crate::ib::capsule::CouplingScheme::Explicit && c.is_stiff() {
             eprintln!(
-                "warning: Δt = {:e} s exceeds the explicit-coupling estimate {est:.3e} s (c μ Δs / Σ stiffness, Δs the shortest membrane segment); the membrane may oscillate or leave the fluid: lower time.dt, set time.adaptive = true or time.membrane_update = \"semi-implicit\"",
+                "warning: Δt = {:e} s exceeds the explicit-coupling estimate {est:.3e} s (c μ Δs / Σ stiffness, Δs the shortest membrane segment); the membrane may oscillate or leave the fluid: lower time.dt, set time.adaptive = true or time.membrane_update = \"implicit\"",
                 ctl.dt
             );
         }
@@ -124,19 +125,46 @@ pub fn run(petsc: &Petsc, case: &Case, out: &Path, s: &mut Setup, summary: &mut 
             let dp = post::section_pressure(petsc.world(), p, &mesh, &bc.0, field);
             let p_out = post::section_pressure(petsc.world(), p, &mesh, &bc.1, field);
             if !dp.is_finite() {
-                return Err(Error::Solve("ΔP is not finite".into()));
+                return Err(Error::Failed(FailureKind::NotFinite, "ΔP is not finite".into()));
             }
             let speed = if static_capsule { super::max_speed(petsc, solver)? } else { 0.0 };
             let row: SeriesRow = tracker.record(rec, dp, p_out, cap, speed, case);
             tracker.dt_ceiling = clock.ceiling;
             tracker.dt_min_used = clock.dt_min_used;
-            let view = StepView { solver, capsule: cap, rec, clock, row: &row, tracker: &*tracker, summary: &summary_now, last: rec.t >= ctl.t_end * (1.0 - 1e-12) };
+            let unphysical = cap.and_then(|_| non_physical(case, &row));
+            let last = unphysical.is_some() || rec.t >= ctl.t_end * (1.0 - 1e-12);
+            let view = StepView { solver, capsule: cap, rec, clock, row: &row, tracker: &*tracker, summary: &summary_now, last };
             observers.iter_mut().try_for_each(|o| o.observe(petsc, &view))?;
+            if let Some(e) = unphysical {
+                return Err(e);
+            }
             // the quantity the error control follows: ΔP/ΔPc, or the deformation of the shear box
             Ok(if case.scene == Scene::ShearBox { row.d_xy } else { row.dp_over_dpc })
         })
     };
     finish(petsc, case, s, summary, &init, &times, &ctl, ending, fields)
+}
+
+/// A finished step whose state no flow can have: the membrane through the wall (a negative
+/// film), its front past the outlet plane, the centroid moving more than an element length
+/// L/nex in one step, or ΔP/ΔPc below 0 in a pressure-driven scene. Such a step is written
+/// (its row and snapshot show it) and ends the run as a failure of its kind, never as a
+/// normal end.
+pub fn non_physical(case: &Case, row: &SeriesRow) -> Option<Error> {
+    let at = format!("step {}, t = {:.6e} s", row.step, row.t);
+    let element = case.length / case.nex as f64;
+    let (kind, what) = if row.h_min < 0.0 {
+        (FailureKind::NegativeFilm, format!("the membrane is through the wall (film h_min = {:.3e} m)", row.h_min))
+    } else if case.scene != Scene::ShearBox && row.x_front > case.length {
+        (FailureKind::FrontPastOutlet, format!("the capsule front x = {:.4e} m is past the outlet (L = {:.4e} m)", row.x_front, case.length))
+    } else if (row.u_cg * row.dt).abs() > element {
+        (FailureKind::CentroidJump, format!("the centroid moved {:.3e} m in one step, more than an element ({element:.3e} m)", row.u_cg * row.dt))
+    } else if case.scene != Scene::ShearBox && row.dp_over_dpc < 0.0 {
+        (FailureKind::NegativePressure, format!("ΔP/ΔPc = {:.4} below 0", row.dp_over_dpc))
+    } else {
+        return None;
+    };
+    Some(Error::Failed(kind, format!("{at}: non-physical state: {what}")))
 }
 
 /// The step and time a checkpoint continues from.
@@ -191,6 +219,7 @@ fn finish(petsc: &Petsc, case: &Case, s: &mut Setup, summary: &mut Summary, init
         summary.diagnosis = tr.sealed(case);
         // dt = 0: no step was attempted (the step budget), the state is the last finished step
         let state = if dt > 0.0 { "the failed attempt" } else { "the last finished step" };
+        summary.failure_kind = e.kind_name().map(String::from);
         summary.failure = Some(format!("{e} (the last snapshot in fields.xdmf, at t = {t_failed:.6e} s, is {state})"));
         summary.failed_state_t = (dt > 0.0).then_some(t_failed);
         if !fields.holds(t_failed) {
@@ -199,4 +228,55 @@ fn finish(petsc: &Petsc, case: &Case, s: &mut Setup, summary: &mut Summary, init
         return Err(e);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn coarse(name: &str) -> Case {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases").join(name);
+        crate::case::load(&path, &[]).expect("the coarse case loads")
+    }
+
+    /// A row of a capsule mid-channel: film open, front inside, a small move, ΔP above ΔPc.
+    fn sane(case: &Case) -> SeriesRow {
+        let element = case.length / case.nex as f64;
+        SeriesRow { step: 7.0, t: 0.007, dt: 1e-3, h_min: 0.2 * element, x_front: 0.6 * case.length, u_cg: 0.01 * element / 1e-3, dp_over_dpc: 1.3, ..Default::default() }
+    }
+
+    /// Each non-physical state is its own failure kind, and a sane state is none of them.
+    #[test]
+    fn every_non_physical_state_is_a_failure_of_its_kind() {
+        let case = coarse("constricted_channel_coarse.toml");
+        let element = case.length / case.nex as f64;
+        assert!(non_physical(&case, &sane(&case)).is_none());
+        let kind = |row: SeriesRow| match non_physical(&case, &row) {
+            Some(Error::Failed(k, m)) => {
+                assert!(m.contains("non-physical state") && m.contains("step 7"), "{m}");
+                k
+            }
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(kind(SeriesRow { h_min: -1e-6, ..sane(&case) }), FailureKind::NegativeFilm);
+        assert_eq!(kind(SeriesRow { x_front: 1.001 * case.length, ..sane(&case) }), FailureKind::FrontPastOutlet);
+        // forwards and backwards alike
+        assert_eq!(kind(SeriesRow { u_cg: 1.5 * element / 1e-3, ..sane(&case) }), FailureKind::CentroidJump);
+        assert_eq!(kind(SeriesRow { u_cg: -1.5 * element / 1e-3, ..sane(&case) }), FailureKind::CentroidJump);
+        assert_eq!(kind(SeriesRow { dp_over_dpc: -0.42, ..sane(&case) }), FailureKind::NegativePressure);
+        // none of them may be retried: they are found after the step was written
+        for k in [FailureKind::NegativeFilm, FailureKind::FrontPastOutlet, FailureKind::CentroidJump, FailureKind::NegativePressure] {
+            assert!(!k.retryable(), "{}", k.name());
+        }
+    }
+
+    /// The shear box has no pressure drop and no outlet: a ΔP/ΔPc of 0 or a centroid past
+    /// x = L there is not a failure; a membrane through its walls is.
+    #[test]
+    fn the_shear_box_checks_only_what_it_has() {
+        let case = coarse("shear_flow_coarse.toml");
+        let row = SeriesRow { dp_over_dpc: -1.0, x_front: 2.0 * case.length, ..sane(&case) };
+        assert!(non_physical(&case, &row).is_none());
+        assert!(matches!(non_physical(&case, &SeriesRow { h_min: -1e-7, ..row }), Some(Error::Failed(FailureKind::NegativeFilm, _))));
+    }
 }

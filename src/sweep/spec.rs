@@ -124,7 +124,7 @@ impl Sweep {
 /// The message of an error without its "error: " prefix.
 fn bare(e: &Error) -> String {
     match e {
-        Error::Input(m) | Error::Solve(m) => m.clone(),
+        Error::Input(m) | Error::Solve(m) | Error::Failed(_, m) => m.clone(),
     }
 }
 

@@ -238,7 +238,7 @@ pub fn study(petsc: &Petsc, geometry: Geometry, levels: usize) -> Result<Vec<Lev
         let ndofs = layout.n_global();
         let params = FluidParams { density: ms.density, viscosity: ms.viscosity, inertia: true };
         let force = move |x: [f64; 2]| ms.body_force(x);
-        let opts = SolverOptions { tolerance: 1e-12, step_tolerance: 1e-12, reuse_jacobian: false, refresh_after: 3 };
+        let opts = SolverOptions { tolerance: 1e-12, step_tolerance: 1e-12, reuse_jacobian: false, refresh_after: 3, scheme: Default::default() };
         let mut solver = FlowSolver::new(petsc, &mesh, layout, geometry, params, &bc, Some(&force), opts)?;
         solver.solve_steady()?;
         let x = &solver.x;
