@@ -109,6 +109,11 @@ const VARS: &[&str] = &["SNESConvergedReasons"];
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
+    // the flags of this build, for the warning of `capflow sweep --slurm` about a binary
+    // tied to this machine's CPU (e.g. -C target-cpu=native)
+    println!("cargo:rerun-if-env-changed=CARGO_ENCODED_RUSTFLAGS");
+    let flags = env::var("CARGO_ENCODED_RUSTFLAGS").unwrap_or_default().replace('\x1f', " ");
+    println!("cargo:rustc-env=CAPFLOW_BUILD_RUSTFLAGS={flags}");
 
     let petsc = pkg_config::Config::new()
         .cargo_metadata(true)

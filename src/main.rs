@@ -126,16 +126,52 @@ struct SweepArgs {
     /// Write DIR/sweep.sbatch (a job array, one task per point still to run) and submit it.
     #[arg(long)]
     slurm: bool,
-    /// SLURM partition.
+    /// SLURM account (slurm.account of the sweep file).
+    #[arg(long, requires = "slurm")]
+    account: Option<String>,
+    /// SLURM partition (slurm.partition).
     #[arg(long, requires = "slurm")]
     partition: Option<String>,
-    /// SLURM time limit per point, e.g. 2:00:00.
+    /// SLURM quality of service (slurm.qos).
+    #[arg(long, requires = "slurm")]
+    qos: Option<String>,
+    /// SLURM time limit per point, e.g. 2:00:00 (default: derived from the step budgets).
     #[arg(long, requires = "slurm")]
     time: Option<String>,
+    /// Memory per node, e.g. 8G (slurm.mem; not with --mem-per-cpu).
+    #[arg(long, requires = "slurm")]
+    mem: Option<String>,
+    /// Memory per CPU, e.g. 2G (slurm.mem-per-cpu).
+    #[arg(long, requires = "slurm")]
+    mem_per_cpu: Option<String>,
+    /// CPUs per MPI rank (slurm.cpus-per-task).
+    #[arg(long, requires = "slurm")]
+    cpus_per_task: Option<String>,
+    /// Node features (slurm.constraint), e.g. cascadelake.
+    #[arg(long, requires = "slurm")]
+    constraint: Option<String>,
     /// SLURM tasks per point (default: --ranks).
     #[arg(long, requires = "slurm")]
-    ntasks: Option<usize>,
-    /// Only write DIR/sweep.sbatch.
+    ntasks: Option<String>,
+    /// How a point's ranks start: srun (default) or mpirun (slurm.launcher).
+    #[arg(long, requires = "slurm")]
+    launcher: Option<String>,
+    /// srun's --mpi type, e.g. pmix (slurm.mpi).
+    #[arg(long, requires = "slurm")]
+    mpi: Option<String>,
+    /// One more #SBATCH option, e.g. --sbatch=--mail-type=END (repeatable; after slurm.sbatch).
+    #[arg(long, requires = "slurm", value_name = "OPTION", allow_hyphen_values = true)]
+    sbatch: Vec<String>,
+    /// A shell line run before each task, e.g. "module load openmpi" (repeatable; after slurm.setup).
+    #[arg(long, requires = "slurm", value_name = "LINE", allow_hyphen_values = true)]
+    setup: Vec<String>,
+    /// Seconds per time step for the derived time limit (slurm.seconds-per-step).
+    #[arg(long, requires = "slurm", value_name = "S")]
+    seconds_per_step: Option<String>,
+    /// Safety factor of the derived time limit (slurm.time-factor).
+    #[arg(long, requires = "slurm", value_name = "F")]
+    time_factor: Option<String>,
+    /// Only write DIR/sweep.sbatch and print it with what would be submitted.
     #[arg(long, requires = "slurm")]
     dry_run: bool,
     /// Wait for the SLURM job to end (sbatch --wait), then collect.
@@ -206,13 +242,13 @@ fn main() {
 
 /// `capflow sweep`: hand the arguments to `capflow::sweep`.
 fn cmd_sweep(a: SweepArgs) -> i32 {
-    let slurm = a.slurm.then(|| capflow::sweep::slurm::Options {
-        partition: a.partition,
-        time: a.time,
-        ntasks: a.ntasks,
-        dry_run: a.dry_run,
-        wait: a.wait,
-    });
+    let slurm = match a.slurm.then(|| slurm_flags(&a)).transpose() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{e}");
+            return e.exit_code();
+        }
+    };
     let req = capflow::sweep::Request {
         sweep: a.sweep,
         jobs: a.jobs,
@@ -226,6 +262,33 @@ fn cmd_sweep(a: SweepArgs) -> i32 {
     capflow::sweep::command(&req).unwrap_or_else(|e| {
         eprintln!("{e}");
         e.exit_code()
+    })
+}
+
+/// The SLURM flags of `capflow sweep --slurm`, validated as the `[slurm]` keys are.
+fn slurm_flags(a: &SweepArgs) -> Result<capflow::sweep::slurm::Options> {
+    let one = [
+        ("account", &a.account),
+        ("partition", &a.partition),
+        ("qos", &a.qos),
+        ("time", &a.time),
+        ("mem", &a.mem),
+        ("mem-per-cpu", &a.mem_per_cpu),
+        ("cpus-per-task", &a.cpus_per_task),
+        ("constraint", &a.constraint),
+        ("ntasks", &a.ntasks),
+        ("launcher", &a.launcher),
+        ("mpi", &a.mpi),
+        ("seconds-per-step", &a.seconds_per_step),
+        ("time-factor", &a.time_factor),
+    ];
+    let mut flags: Vec<(&str, String)> = one.iter().filter_map(|(k, v)| v.as_ref().map(|v| (*k, v.clone()))).collect();
+    flags.extend(a.sbatch.iter().map(|l| ("sbatch", l.clone())));
+    flags.extend(a.setup.iter().map(|l| ("setup", l.clone())));
+    Ok(capflow::sweep::slurm::Options {
+        flags: capflow::sweep::settings::Settings::from_flags(&flags)?,
+        dry_run: a.dry_run,
+        wait: a.wait,
     })
 }
 
@@ -304,6 +367,7 @@ fn load_restart(dir: &Path, set: &[String]) -> Result<(Case, capflow::output::Ch
 }
 
 fn cmd_run(a: RunArgs) -> i32 {
+    capflow::sweep::local::tie_to_sweep();
     let mut checkpoint = None;
     let loaded = match &a.restart {
         Some(dir) => load_restart(dir, &a.set).map(|(c, k)| {

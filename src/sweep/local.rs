@@ -2,6 +2,12 @@
 //! `mpirun -n K` for K > 1), N at once, each in its own process group with its output in
 //! DIR/points/ID/run.log.
 //!
+//! A hard kill of the sweep (SIGKILL, an OOM kill) takes its runs with it: each run starts
+//! with PR_SET_PDEATHSIG = SIGKILL (so does `mpirun`, and every rank under it sets it for
+//! itself at start, `tie_to_sweep`), so none survives its parent. Each running point holds
+//! DIR/locks/ID.lock (flock, the descriptor inherited by the run): a sweep started while
+//! another process still runs that point waits for it instead of starting it a second time.
+//!
 //! SIGINT, SIGTERM and SIGHUP are caught and arrive as events in the main loop: it sends
 //! SIGTERM to the process group of every running point (mpirun passes it on to its ranks),
 //! starts nothing more, waits for them (SIGKILL after `GRACE`, or at a second signal),
@@ -14,7 +20,9 @@ use super::spec::Sweep;
 use crate::error::{Error, Result};
 use nix::sys::signal::{killpg, Signal};
 use nix::unistd::Pid;
-use std::collections::{BTreeMap, VecDeque};
+use nix::fcntl::{Flock, FlockArg};
+use std::collections::{BTreeMap, HashSet, VecDeque};
+use std::fs::File;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus, Stdio};
@@ -23,6 +31,10 @@ use std::time::{Duration, Instant};
 
 /// How long stopped points get to exit after SIGTERM before SIGKILL.
 pub const GRACE: Duration = Duration::from_secs(10);
+/// How often a point whose lock another process holds is tried again.
+pub const LOCK_POLL: Duration = Duration::from_secs(1);
+/// The variable that tells a point's run the sweep's process ID (`tie_to_sweep`).
+pub const SWEEP_PID_VAR: &str = "CAPFLOW_SWEEP_PID";
 
 /// How a local sweep ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,6 +59,41 @@ struct Running {
     start: Instant,
     /// SIGTERM sent by the sweep: the run ends without a marker.
     stopped: bool,
+    /// DIR/locks/ID.lock, held while the run lives (released when it is dropped).
+    _lock: Option<Flock<File>>,
+}
+
+/// The points still to start: queued, or waiting for a lock that another process holds.
+struct Queue {
+    todo: VecDeque<usize>,
+    waiting: Vec<usize>,
+    told: HashSet<usize>,
+}
+
+impl Queue {
+    /// Start queued points while fewer than `jobs` run; a point whose lock is held waits.
+    fn fill(&mut self, running: &mut BTreeMap<usize, Running>, jobs: usize, start: &mut dyn FnMut(usize) -> Result<Option<Running>>, tell: &dyn Fn(usize)) -> Result<()> {
+        while running.len() < jobs {
+            let Some(i) = self.todo.pop_front() else { break };
+            match start(i)? {
+                Some(r) => {
+                    running.insert(i, r);
+                }
+                None => {
+                    if self.told.insert(i) {
+                        tell(i);
+                    }
+                    self.waiting.push(i);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Queue the waiting points again.
+    fn retry(&mut self) {
+        self.todo.extend(self.waiting.drain(..));
+    }
 }
 
 /// Run the points `todo` (indices into `sweep.points`) with `jobs` at once on `ranks` ranks.
@@ -55,19 +102,33 @@ pub fn run(sweep: &Sweep, dir: &Path, todo: &[usize], jobs: usize, ranks: usize,
     let exe = std::env::current_exe().map_err(|e| Error::Input(format!("cannot find the capflow executable: {e}")))?;
     let (tx, rx) = mpsc::channel();
     watch_signals(tx.clone())?;
-    let mut queue: VecDeque<usize> = todo.iter().copied().collect();
+    let mut queue = Queue { todo: todo.iter().copied().collect(), waiting: Vec::new(), told: HashSet::new() };
     let mut running: BTreeMap<usize, Running> = BTreeMap::new();
     let mut progress = Progress { total: todo.len(), finished: 0, failed: 0, start: Instant::now() };
     let mut stop: Option<(Signal, Instant)> = None;
+    let tell = |i: usize| {
+        let id = &sweep.points[i].id;
+        println!("waiting: {id} is still being run by another process ({} is locked); it starts when that ends", lock_path(dir, id).display());
+    };
     loop {
-        while stop.is_none() && running.len() < jobs {
-            let Some(i) = queue.pop_front() else { break };
-            running.insert(i, launch(sweep, dir, &exe, (i, ranks, extra), &tx)?);
+        if stop.is_none() {
+            queue.fill(&mut running, jobs, &mut |i| launch(sweep, dir, &exe, (i, ranks, extra), &tx), &tell)?;
         }
-        if running.is_empty() {
+        if running.is_empty() && (stop.is_some() || queue.todo.is_empty() && queue.waiting.is_empty()) {
             break;
         }
-        match next_event(&rx, stop.map(|s| s.1)) {
+        let event = if stop.is_none() && !queue.waiting.is_empty() {
+            match rx.recv_timeout(LOCK_POLL) {
+                Ok(e) => Some(e),
+                Err(_) => {
+                    queue.retry();
+                    continue;
+                }
+            }
+        } else {
+            next_event(&rx, stop.map(|s| s.1))
+        };
+        match event {
             Some(Event::Exited(i, status)) => {
                 let Some(r) = running.remove(&i) else { continue };
                 let id = &sweep.points[i].id;
@@ -81,7 +142,7 @@ pub fn run(sweep: &Sweep, dir: &Path, todo: &[usize], jobs: usize, ranks: usize,
                 if let Err(e) = m.write(&pdir) {
                     eprintln!("warning: {}: cannot write {}: {e}; the point runs again next time", pdir.display(), point::MARKER);
                 }
-                progress.report(id, &pdir, &m, queue.len() + running.len());
+                progress.report(id, &pdir, &m, queue.todo.len() + queue.waiting.len() + running.len());
             }
             Some(Event::Signal(sig)) if stop.is_none() => {
                 eprintln!(
@@ -148,16 +209,19 @@ fn exit_code(status: &std::result::Result<ExitStatus, String>) -> i32 {
     }
 }
 
-/// Start point `i` in a fresh directory, in its own process group; a waiter thread reports
-/// its end. A run that cannot start is reported at once (exit 127, the reason in run.log).
-fn launch(sweep: &Sweep, dir: &Path, exe: &Path, what: (usize, usize, &[String]), tx: &Sender<Event>) -> Result<Running> {
+/// Start point `i` in a fresh directory, in its own process group, holding its lock; a
+/// waiter thread reports its end. None when another process holds the point's lock. A run
+/// that cannot start is reported at once (exit 127, the reason in run.log).
+fn launch(sweep: &Sweep, dir: &Path, exe: &Path, what: (usize, usize, &[String]), tx: &Sender<Event>) -> Result<Option<Running>> {
     let (i, ranks, extra) = what;
+    let Some(lock) = lock_point(dir, &sweep.points[i].id)? else { return Ok(None) };
     let pdir = point::dir(dir, &sweep.points[i].id);
     let io_err = |e: std::io::Error| Error::Input(format!("{}: {e}", pdir.display()));
     point::reset(&pdir).map_err(io_err)?;
     let log = std::fs::File::create(pdir.join(point::LOG)).map_err(io_err)?;
     let mut cmd = command(exe, dir, sweep, (i, ranks, extra));
     cmd.stdin(Stdio::null()).stdout(log.try_clone().map_err(io_err)?).stderr(log).process_group(0);
+    tie_to_driver(&mut cmd, std::os::fd::AsRawFd::as_raw_fd(&*lock));
     let start = Instant::now();
     match cmd.spawn() {
         Ok(mut child) => {
@@ -167,20 +231,75 @@ fn launch(sweep: &Sweep, dir: &Path, exe: &Path, what: (usize, usize, &[String])
                 let status = child.wait().map_err(|e| e.to_string());
                 let _ = tx.send(Event::Exited(i, status));
             });
-            Ok(Running { pid: Some(pid), start, stopped: false })
+            Ok(Some(Running { pid: Some(pid), start, stopped: false, _lock: Some(lock) }))
         }
         Err(e) => {
             let msg = format!("error: could not start {:?}: {e}", cmd.get_program());
             let _ = std::fs::write(pdir.join(point::LOG), format!("{msg}\n"));
             let _ = tx.send(Event::Exited(i, Err(msg)));
-            Ok(Running { pid: None, start, stopped: false })
+            Ok(Some(Running { pid: None, start, stopped: false, _lock: None }))
         }
     }
 }
 
+/// DIR/locks/ID.lock.
+pub fn lock_path(dir: &Path, id: &str) -> PathBuf {
+    dir.join("locks").join(format!("{id}.lock"))
+}
+
+/// Take point `id`'s lock (flock, exclusive, without waiting); None when another process
+/// holds it.
+fn lock_point(dir: &Path, id: &str) -> Result<Option<Flock<File>>> {
+    let path = lock_path(dir, id);
+    let io_err = |e: std::io::Error| Error::Input(format!("{}: {e}", path.display()));
+    std::fs::create_dir_all(dir.join("locks")).map_err(io_err)?;
+    let file = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&path).map_err(io_err)?;
+    match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
+        Ok(l) => Ok(Some(l)),
+        Err((_, nix::errno::Errno::EWOULDBLOCK)) => Ok(None),
+        Err((_, e)) => Err(Error::Input(format!("{}: cannot lock: {e}", path.display()))),
+    }
+}
+
+/// In the child, before exec: keep the lock's descriptor `fd` open in the run (it holds the
+/// lock as long as it lives), and die with this process (PR_SET_PDEATHSIG = SIGKILL; a
+/// sweep that has already gone makes the start fail).
+fn tie_to_driver(cmd: &mut Command, fd: std::os::fd::RawFd) {
+    let me = nix::unistd::getpid();
+    cmd.env(SWEEP_PID_VAR, me.to_string());
+    let hook = move || -> std::io::Result<()> {
+        nix::fcntl::fcntl(fd, nix::fcntl::FcntlArg::F_SETFD(nix::fcntl::FdFlag::empty()))?;
+        nix::sys::prctl::set_pdeathsig(Signal::SIGKILL)?;
+        if nix::unistd::getppid() != me {
+            return Err(std::io::Error::other("the sweep has ended"));
+        }
+        Ok(())
+    };
+    // SAFETY: the hook makes only async-signal-safe system calls (fcntl, prctl, getppid) and
+    // allocates nothing on its success path.
+    unsafe {
+        cmd.pre_exec(hook);
+    }
+}
+
+/// In a point's run (`capflow run` started by a local sweep, directly or as a rank under
+/// `mpirun`): die with the parent process (PR_SET_PDEATHSIG = SIGKILL), and end at once if
+/// the sweep or the parent has already gone. Does nothing outside a sweep.
+pub fn tie_to_sweep() {
+    let Some(sweep) = std::env::var(SWEEP_PID_VAR).ok().and_then(|v| v.parse::<i32>().ok()) else { return };
+    let parent = nix::unistd::getppid();
+    if nix::sys::prctl::set_pdeathsig(Signal::SIGKILL).is_err() {
+        return;
+    }
+    let sweep_alive = nix::sys::signal::kill(Pid::from_raw(sweep), None).is_ok();
+    if !sweep_alive || parent.as_raw() == 1 || nix::unistd::getppid() != parent {
+        eprintln!("error: the capflow sweep (process {sweep}) that started this run has ended; not running");
+        std::process::exit(137);
+    }
+}
+
 /// `[mpirun -n K ...] capflow run DIR/base.toml --out DIR/points/ID --set ...` (the point's
-/// values, then `extra`) with the
-/// environment of scripts/env.sh.
+/// values, then `extra`) with the environment of scripts/env.sh.
 fn command(exe: &Path, dir: &Path, sweep: &Sweep, what: (usize, usize, &[String])) -> Command {
     let (i, ranks, extra) = what;
     let launcher = super::launcher(ranks);

@@ -1,4 +1,4 @@
-//! Parameter sweeps (SPEC §9, issue 13): `capflow sweep SWEEP.toml`.
+//! Parameter sweeps (SPEC §9): `capflow sweep SWEEP.toml`.
 //!
 //! A sweep file (`spec`) names a base case, axes over dotted case keys (cartesian product),
 //! excluded or explicit points and overrides for the whole sweep. Every point is validated
@@ -6,20 +6,24 @@
 //! process — on this machine N at once (`local`), or as one task of a SLURM job array
 //! (`slurm`). The sweep directory DIR holds:
 //! - `sweep.json`: capflow's version, the sweep file (path and text), the base case, the
-//!   axes and the points. It is the sweep's identity: a later run into DIR must have the same
+//!   axes and the points, and (`slurm`) the scheduler flags and settings of the last
+//!   submission. It is the sweep's identity: a later run into DIR must have the same
 //!   axes and the same resolved base case (axis values may be added or removed);
 //! - `base.toml`: the base case with the overrides applied, which every point runs;
 //! - `points/ID/`: a normal run directory, plus `run.log` and `exit.json` (`point`);
 //! - `sweep.csv`: one row per point (`collect`); `sweep.sbatch` and `slurm_jobs.txt` (SLURM);
 //! - `sweep.lock` while a local sweep runs points there (a second one is refused, as is a
-//!   local run while a SLURM job of the sweep is queued).
+//!   local run while a SLURM job of the sweep is queued); `locks/ID.lock`, held (flock) by a
+//!   local point's run while it runs.
 //!
 //! Exit codes: 0 when every point has finished, 3 when some failed (the others still ran),
 //! 128 + N when signal N stopped the sweep, 2 for bad input (nothing runs).
 
+pub mod checks;
 pub mod collect;
 pub mod local;
 pub mod point;
+pub mod settings;
 pub mod slurm;
 pub mod spec;
 
@@ -249,7 +253,12 @@ fn prepare(sweep: &Sweep, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir.join("points")).map_err(io)?;
     let tmp = dir.join(format!("{BASE}.tmp"));
     std::fs::write(&tmp, sweep.base_text()).and_then(|_| std::fs::rename(&tmp, dir.join(BASE))).map_err(io)?;
-    crate::output::write_json_atomic(&json_path, &to_json(sweep))
+    let mut json = to_json(sweep);
+    // the scheduler flags of earlier submissions apply to the next one (slurm::submit)
+    if let Some(kept) = point::read_json(&json_path).map(|v| v["slurm"].clone()).filter(|v| !v.is_null()) {
+        json["slurm"] = kept;
+    }
+    crate::output::write_json_atomic(&json_path, &json)
         .map_err(|e| Error::Input(format!("cannot write {}: {}", json_path.display(), e.0)))
 }
 
@@ -299,7 +308,14 @@ pub fn saved(dir: &Path) -> Result<Sweep> {
         resolved,
         axes,
         points,
+        slurm: slurm_of(&s("sweep_text")?),
     })
+}
+
+/// The `[slurm]` section of a sweep file's text (empty if it does not parse).
+fn slurm_of(text: &str) -> settings::Settings {
+    let root: toml::Table = toml::from_str(text).unwrap_or_default();
+    spec::slurm_section(&root, "").unwrap_or_default()
 }
 
 /// A TOML value from its literal text (as `spec::literal` writes it).

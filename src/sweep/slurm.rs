@@ -1,17 +1,26 @@
 //! Running a sweep on SLURM: DIR/sweep.sbatch is a job array with one task per point still
-//! to run (the task index is the point's index in the sweep). Each task empties its point
-//! directory, runs `mpirun -n K capflow run DIR/base.toml --out DIR/points/ID --set ...`
-//! inside its allocation and writes `exit.json` when the run has ended, as a local sweep
-//! does; `capflow sweep --collect DIR` gathers the results. DIR must be visible from the
-//! compute nodes (a shared file system) and so must the capflow executable.
+//! to run (the task index is the point's index in the sweep). Each task runs the `setup`
+//! lines of `[slurm]`, empties its point directory, runs `capflow run DIR/base.toml --out
+//! DIR/points/ID --set ...` — under `srun` (a job step; `--mpi=TYPE` where the cluster needs
+//! it) or `mpirun -n K` for K > 1 ranks, binding left to SLURM — and writes `exit.json` when
+//! the run has ended, as a local sweep does; `capflow sweep --collect DIR` gathers the
+//! results. DIR must be visible from the compute nodes (a shared file system) and so must the
+//! capflow executable (`checks` warns when they look node-local).
+//!
+//! The script is POSIX sh (no arrays, no bash-only variables such as EPOCHREALTIME; `set -u`
+//! throughout, the setup lines excepted): it runs under dash and under bash ≥ 3.2, also in
+//! POSIX mode (the test runs it with dash, `bash --posix` and BASH_COMPAT=3.2). Its first line
+//! is `#!/bin/bash` so that the centre's `module` function (a bash function) works in setup.
 //!
 //! Every path and value reaches the script as a single-quoted shell word, so directories
 //! with spaces and quotes work. The SLURM logs go to DIR/slurm-JOB_TASK.out (sbatch runs in
 //! DIR; to submit the script by hand: `cd DIR && sbatch sweep.sbatch`). A resubmission
-//! skips finished points and is refused while an earlier job of the sweep is still queued.
+//! skips finished points, is refused while an earlier job of the sweep is still queued, and
+//! applies the flags of the earlier submissions again (recorded in sweep.json).
 
+use super::settings::{Launcher, Settings};
 use super::spec::Sweep;
-use super::{collect, local, point};
+use super::{checks, collect, local, point};
 use crate::error::{input, Error, Result};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -25,12 +34,9 @@ pub const JOBS: &str = "slurm_jobs.txt";
 /// The SLURM options of `capflow sweep --slurm`.
 #[derive(Debug, Clone, Default)]
 pub struct Options {
-    pub partition: Option<String>,
-    /// Time limit per task, in a SLURM time format (e.g. 2:00:00, 1-00:00:00).
-    pub time: Option<String>,
-    /// Tasks per allocation (default: the ranks per point).
-    pub ntasks: Option<usize>,
-    /// Only write the script.
+    /// The scheduler settings given as flags (they override the sweep file's `[slurm]`).
+    pub flags: Settings,
+    /// Only write and print the script.
     pub dry_run: bool,
     /// Wait for the job to end (`sbatch --wait`), then collect.
     pub wait: bool,
@@ -39,19 +45,34 @@ pub struct Options {
 /// Write DIR/sweep.sbatch for the points `todo` and submit it (unless a dry run).
 /// `what` = (the points' indices, ranks per point, extra `--set` arguments for them).
 pub fn submit(sweep: &Sweep, dir: &Path, what: (&[usize], usize, &[String]), o: &Options) -> Result<i32> {
-    let (todo, ranks, extra) = what;
-    let ntasks = check_options(o, ranks)?;
+    let (todo, ranks, _) = what;
+    let flags = recorded_flags(dir).overlay(&o.flags, false);
+    let mut s = sweep.slurm.overlay(&flags, true);
+    let ntasks = s.ntasks.unwrap_or(ranks);
+    if ntasks < ranks {
+        return input(format!("--ntasks {ntasks}: fewer tasks than the {ranks} ranks per point (--ranks)"));
+    }
     if todo.is_empty() {
         println!("nothing to submit: every point has finished or failed");
         super::collect_dir(dir)?;
         return Ok(0);
     }
+    if s.time.is_none() {
+        let (limit, why) = checks::derived_time(sweep, dir, what, &s)?;
+        println!("time limit per task {limit} (no --time): {why}");
+        s.time = Some(limit);
+    }
     let exe = std::env::current_exe().map_err(|e| Error::Input(format!("cannot find the capflow executable: {e}")))?;
-    let text = script(sweep, dir, (todo, ranks, extra), (ntasks, o), &exe)?;
+    checks::warn(dir, &exe);
+    let text = script(sweep, dir, what, (ntasks, &s), &exe)?;
     let path = dir.join(SCRIPT);
-    std::fs::write(&path, text).map_err(|e| Error::Input(format!("cannot write {}: {e}", path.display())))?;
+    std::fs::write(&path, &text).map_err(|e| Error::Input(format!("cannot write {}: {e}", path.display())))?;
+    check_syntax(&path, &s)?;
+    record(dir, &flags, &s)?;
+    let by_hand = format!("cd {} && sbatch {SCRIPT}", quote(&dir.display().to_string()));
     if o.dry_run {
-        println!("wrote {} ({} array task(s)); submit it with: cd {} && sbatch {SCRIPT}", path.display(), todo.len(), quote(&dir.display().to_string()));
+        println!("--- {}\n{text}---", path.display());
+        println!("would submit {} array task(s) of {ntasks} task(s) each: {by_hand}", todo.len());
         return Ok(0);
     }
     if local::on_path("sbatch").is_none() {
@@ -68,24 +89,33 @@ pub fn submit(sweep: &Sweep, dir: &Path, what: (&[usize], usize, &[String]), o: 
     Ok(if counts.failed > 0 { 3 } else { 0 })
 }
 
-/// Check --partition, --time and --ntasks (they become #SBATCH lines); returns ntasks.
-fn check_options(o: &Options, ranks: usize) -> Result<usize> {
-    if let Some(p) = &o.partition {
-        if p.is_empty() || !p.chars().all(|c| c.is_ascii_alphanumeric() || "_.-,".contains(c)) {
-            return input(format!("--partition {p:?}: a partition name (letters, digits, _ . - and , between names)"));
-        }
+/// The flags of the earlier submissions, from DIR/sweep.json.
+fn recorded_flags(dir: &Path) -> Settings {
+    let v = point::read_json(&dir.join(super::SWEEP_JSON)).unwrap_or_default();
+    Settings::from_json(&v["slurm"]["flags"]).unwrap_or_default()
+}
+
+/// Record the flags and the settings of this submission in DIR/sweep.json.
+fn record(dir: &Path, flags: &Settings, s: &Settings) -> Result<()> {
+    let path = dir.join(super::SWEEP_JSON);
+    let mut v = point::read_json(&path).unwrap_or_default();
+    v["slurm"] = serde_json::json!({"flags": flags.to_json(), "settings": s.to_json()});
+    crate::output::write_json_atomic(&path, &v).map_err(|e| Error::Input(format!("cannot write {}: {}", path.display(), e.0)))
+}
+
+/// `sh -n` on the script: a setup line that breaks the script's syntax is an input error.
+fn check_syntax(path: &Path, s: &Settings) -> Result<()> {
+    let Ok(out) = Command::new("sh").arg("-n").arg(path).stdin(Stdio::null()).output() else { return Ok(()) };
+    if out.status.success() {
+        return Ok(());
     }
-    if let Some(t) = &o.time {
-        let ok = t.eq_ignore_ascii_case("infinite") || t.eq_ignore_ascii_case("unlimited");
-        if !ok && (t.is_empty() || !t.chars().all(|c| c.is_ascii_digit() || c == ':' || c == '-')) {
-            return input(format!("--time {t:?}: a SLURM time limit, e.g. 90, 2:00:00 or 1-12:00:00"));
-        }
-    }
-    let ntasks = o.ntasks.unwrap_or(ranks);
-    if ntasks < ranks {
-        return input(format!("--ntasks {ntasks}: fewer tasks than the {ranks} ranks per point (--ranks)"));
-    }
-    Ok(ntasks)
+    input(format!(
+        "{}: the job script does not parse ({}); check the setup lines {:?} and sbatch lines {:?}",
+        path.display(),
+        String::from_utf8_lossy(&out.stderr).trim(),
+        s.setup,
+        s.sbatch
+    ))
 }
 
 /// A shell word that stands for `s` exactly: single quotes, each ' written as '\''.
@@ -113,52 +143,106 @@ pub fn array_spec(todo: &[usize]) -> String {
     parts.join(",")
 }
 
-/// The job script (see the module documentation).
-fn script(sweep: &Sweep, dir: &Path, what: (&[usize], usize, &[String]), slurm: (usize, &Options), exe: &Path) -> Result<String> {
-    let ((todo, ranks, extra), (ntasks, o)) = (what, slurm);
-    let name: String = sweep.name.chars().map(|c| if c.is_ascii_alphanumeric() || "_.-".contains(c) { c } else { '_' }).collect();
-    let mut s = format!(
-        "#!/bin/bash\n# capflow sweep {name} (capflow {}): one array task per point still to run.\n\
-         # Written by `capflow sweep --slurm`; by hand: cd DIR && sbatch {SCRIPT}\n\
-         #SBATCH --job-name=capflow-{name}\n#SBATCH --array={}\n#SBATCH --ntasks={ntasks}\n\
-         #SBATCH --output=slurm-%A_%a.out\n",
-        env!("CARGO_PKG_VERSION"),
+/// The `#SBATCH` lines.
+fn sbatch_lines(name: &str, todo: &[usize], ntasks: usize, s: &Settings) -> String {
+    let mut out = format!(
+        "#SBATCH --job-name=capflow-{name}\n#SBATCH --array={}\n#SBATCH --ntasks={ntasks}\n#SBATCH --output=slurm-%A_%a.out\n",
         array_spec(todo)
     );
-    if let Some(p) = &o.partition {
-        s += &format!("#SBATCH --partition={p}\n");
+    let keyed = [
+        ("account", &s.account),
+        ("partition", &s.partition),
+        ("qos", &s.qos),
+        ("time", &s.time),
+        ("mem", &s.mem),
+        ("mem-per-cpu", &s.mem_per_cpu),
+        ("cpus-per-task", &s.cpus_per_task.map(|n| n.to_string())),
+        ("constraint", &s.constraint),
+    ];
+    for (k, v) in keyed {
+        if let Some(v) = v {
+            out += &format!("#SBATCH --{k}={v}\n");
+        }
     }
-    if let Some(t) = &o.time {
-        s += &format!("#SBATCH --time={t}\n");
+    for l in &s.sbatch {
+        out += &format!("#SBATCH {l}\n");
     }
-    s += &format!("set -u\nexport LC_ALL=C\nsweep_dir={}\ncapflow={}\nranks={ranks}\n", quote_path(dir)?, quote_path(exe)?);
-    let launch: Vec<String> = super::launcher(ranks).iter().map(|a| quote(a)).collect();
-    s += &format!("launch=({})\n", launch.join(" "));
-    let extra_args: Vec<String> = extra.iter().map(|a| format!("--set {}", quote(a))).collect();
-    s += &format!("extra=({})\nextra_json={}\n", extra_args.join(" "), quote(&serde_json::json!(extra).to_string()));
-    s += "case \"${SLURM_ARRAY_TASK_ID:-}\" in\n";
-    for &i in todo {
-        let p = &sweep.points[i];
-        let sets: Vec<String> = sweep.sets(p).iter().map(|a| format!("--set {}", quote(a))).collect();
-        s += &format!("    {i}) point_id={}; sets=({}) ;;\n", quote(&p.id), sets.join(" "));
-    }
-    s += "    *) echo \"sweep.sbatch: no point for array task '${SLURM_ARRAY_TASK_ID:-}'\" >&2; exit 2 ;;\nesac\n";
-    s += &task_body();
-    Ok(s)
+    out
 }
 
-/// The part of the script that runs one point and writes its marker.
-fn task_body() -> String {
+/// How the ranks start: nothing for one rank, else srun (a job step) or mpirun.
+fn launch_words(ranks: usize, s: &Settings) -> String {
+    if ranks <= 1 {
+        return String::new();
+    }
+    match s.launcher() {
+        Launcher::Mpirun => format!("mpirun -n {ranks} "),
+        Launcher::Srun => {
+            let mpi = s.mpi.as_ref().map_or(String::new(), |m| format!(" --mpi={m}"));
+            let cpus = s.cpus_per_task.map_or(String::new(), |c| format!(" --cpus-per-task={c}"));
+            format!("srun{mpi} --ntasks={ranks}{cpus} ")
+        }
+    }
+}
+
+/// The setup lines, each run in the task's shell (`set +u`: module and venv scripts use
+/// unset variables); a line that fails ends the task before its point starts (no marker: the
+/// point runs again at the next submission).
+fn setup_block(setup: &[String]) -> String {
+    if setup.is_empty() {
+        return String::new();
+    }
+    let mut out = String::from("# setup ([slurm] setup), before the point's run\nset +u\n");
+    for (i, l) in setup.iter().enumerate() {
+        let msg = quote(&format!("sweep.sbatch: setup line {} failed: {l}", i + 1));
+        out += &format!("{{\n{l}\n}} || {{ echo {msg} >&2; exit 2; }}\n");
+    }
+    out + "set -u\n"
+}
+
+/// The job script (see the module documentation).
+fn script(sweep: &Sweep, dir: &Path, what: (&[usize], usize, &[String]), slurm: (usize, &Settings), exe: &Path) -> Result<String> {
+    let ((todo, ranks, extra), (ntasks, s)) = (what, slurm);
+    let name: String = sweep.name.chars().map(|c| if c.is_ascii_alphanumeric() || "_.-".contains(c) { c } else { '_' }).collect();
+    let mut out = format!(
+        "#!/bin/bash\n# capflow sweep {name} (capflow {}): one array task per point still to run.\n\
+         # Written by `capflow sweep --slurm`; by hand: cd DIR && sbatch {SCRIPT}\n\
+         # POSIX sh (dash, bash >= 3.2 also with --posix); bash for the setup lines' module function.\n",
+        env!("CARGO_PKG_VERSION"),
+    );
+    out += &sbatch_lines(&name, todo, ntasks, s);
+    out += &format!("set -u\nexport LC_ALL=C\nsweep_dir={}\ncapflow={}\nranks={ranks}\n", quote_path(dir)?, quote_path(exe)?);
+    out += &format!("extra_json={}\n", quote(&serde_json::json!(extra).to_string()));
+    out += &setup_block(&s.setup);
+    out += "case \"${SLURM_ARRAY_TASK_ID:-}\" in\n";
+    for &i in todo {
+        let p = &sweep.points[i];
+        let sets: Vec<String> = sweep.sets(p).iter().chain(extra).map(|a| format!("--set {}", quote(a))).collect();
+        out += &format!("    {i}) point_id={}; set -- {} ;;\n", quote(&p.id), sets.join(" "));
+    }
+    out += "    *) echo \"sweep.sbatch: no point for array task '${SLURM_ARRAY_TASK_ID:-}'\" >&2; exit 2 ;;\nesac\n";
+    out += &task_body(&launch_words(ranks, s));
+    Ok(out)
+}
+
+/// The part of the script that runs one point and writes its marker; `launch` precedes the
+/// capflow executable. Time in seconds: `date +%s.%N` where date knows %N, else `date +%s`.
+fn task_body(launch: &str) -> String {
     format!(
         r#"point="$sweep_dir/points/$point_id"
 rm -rf -- "$point" && mkdir -p -- "$point" || exit 2
 export OMP_NUM_THREADS="${{OMP_NUM_THREADS:-1}}" OPENBLAS_NUM_THREADS="${{OPENBLAS_NUM_THREADS:-1}}"
 export HDF5_USE_FILE_LOCKING="${{HDF5_USE_FILE_LOCKING:-FALSE}}"
 if [ "$(id -u)" = 0 ]; then export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1; fi
-start=$EPOCHREALTIME
-"${{launch[@]}}" "$capflow" run "$sweep_dir/{base}" --out "$point" "${{sets[@]}}" "${{extra[@]}}" >"$point/{log}" 2>&1
+now() {{
+    t=$(date +%s.%N 2>/dev/null)
+    case "$t" in ''|*[!0-9.]*) t=$(date +%s) ;; esac
+    echo "$t"
+}}
+start=$(now)
+{launch}"$capflow" run "$sweep_dir/{base}" --out "$point" "$@" >"$point/{log}" 2>&1
 code=$?
-wall=$(awk -v a="$start" -v b="$EPOCHREALTIME" 'BEGIN {{ printf "%.3f", b - a }}')
+wall=$(awk -v a="$start" -v b="$(now)" 'BEGIN {{ printf "%.3f", b - a }}')
 printf '{{"exit": %d, "wall_s": %s, "ranks": %d, "runner": "slurm", "sets": %s, "job": "%s_%s"}}\n' \
     "$code" "$wall" "$ranks" "$extra_json" "${{SLURM_ARRAY_JOB_ID:-}}" "${{SLURM_ARRAY_TASK_ID:-}}" >"$point/{marker}.tmp" &&
     mv -f -- "$point/{marker}.tmp" "$point/{marker}"
@@ -236,14 +320,13 @@ mod tests {
     }
 
     #[test]
-    fn options_become_safe_sbatch_lines() {
-        let bad = Options { partition: Some("debug\n#SBATCH --x".into()), ..Default::default() };
-        assert!(check_options(&bad, 1).unwrap_err().to_string().contains("--partition"));
-        let bad = Options { time: Some("2 h".into()), ..Default::default() };
-        assert!(check_options(&bad, 1).unwrap_err().to_string().contains("--time \"2 h\""));
-        let bad = Options { ntasks: Some(1), ..Default::default() };
-        assert!(check_options(&bad, 2).is_err());
-        let ok = Options { partition: Some("debug".into()), time: Some("1-00:00:00".into()), ..Default::default() };
-        assert_eq!(check_options(&ok, 2).unwrap(), 2);
+    fn launchers() {
+        let mut s = Settings { mpi: Some("pmix".into()), cpus_per_task: Some(2), ..Default::default() };
+        assert_eq!(launch_words(1, &s), "");
+        assert_eq!(launch_words(4, &s), "srun --mpi=pmix --ntasks=4 --cpus-per-task=2 ");
+        s.launcher = Some("mpirun".into());
+        assert_eq!(launch_words(2, &s), "mpirun -n 2 ");
+        let lines = sbatch_lines("x", &[0, 1], 2, &Settings { account: Some("p1".into()), sbatch: vec!["--mail-type=END".into()], ..Default::default() });
+        assert!(lines.contains("#SBATCH --account=p1\n") && lines.ends_with("#SBATCH --mail-type=END\n"), "{lines}");
     }
 }

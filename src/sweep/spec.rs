@@ -18,13 +18,14 @@
 //! the top level of the file (before any table header).
 
 use super::point;
+use super::settings::Settings;
 use crate::case::{self, Case};
 use crate::error::{input, Error, Result};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 /// The keys a sweep file may have at its top level.
-const TOP_KEYS: [&str; 6] = ["description", "base", "overrides", "axes", "exclude", "points"];
+const TOP_KEYS: [&str; 7] = ["description", "base", "overrides", "axes", "exclude", "points", "slurm"];
 
 /// One point of a sweep: its ID and its value on every axis (in the order of `Sweep::axes`).
 #[derive(Debug, Clone, PartialEq)]
@@ -47,6 +48,8 @@ pub struct Sweep {
     /// Dotted axis keys, sorted.
     pub axes: Vec<String>,
     pub points: Vec<Point>,
+    /// The `[slurm]` section (scheduler settings of `--slurm`; docs/clusters.md).
+    pub slurm: Settings,
 }
 
 impl Sweep {
@@ -68,6 +71,7 @@ impl Sweep {
         if let Some(k) = root.keys().find(|k| !TOP_KEYS.contains(&k.as_str())) {
             return input(format!("sweep file {origin}: unknown key {k:?}: allowed are {}", TOP_KEYS.join(", ")));
         }
+        let slurm = slurm_section(&root, &origin)?;
         let (base, resolved) = resolve_base(&root, file, &origin)?;
         let overrides = flatten_section(&root, "overrides", &origin)?;
         let mut axes = axes_of(&root, &origin)?;
@@ -86,7 +90,7 @@ impl Sweep {
         }
         let name = file.file_stem().map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
         let points = make_points(&keys, values, &origin)?;
-        let sweep = Sweep { file: file.to_path_buf(), text: text.to_string(), name, base, resolved, axes: keys, points };
+        let sweep = Sweep { file: file.to_path_buf(), text: text.to_string(), name, base, resolved, axes: keys, points, slurm };
         for p in &sweep.points {
             sweep.case(p).map_err(|e| Error::Input(format!("sweep file {origin}: point {}: {}", sweep.describe(p), bare(&e))))?;
         }
@@ -144,6 +148,15 @@ pub fn column_names(axes: &[String]) -> Vec<String> {
         *count.entry(last(k)).or_default() += 1;
     }
     axes.iter().map(|k| if count[&last(k)] > 1 { k.clone() } else { last(k) }).collect()
+}
+
+/// The `[slurm]` section, validated (empty settings without it).
+pub(crate) fn slurm_section(root: &toml::Table, origin: &str) -> Result<Settings> {
+    match root.get("slurm") {
+        None => Ok(Settings::default()),
+        Some(toml::Value::Table(t)) => Settings::from_table(t, origin),
+        Some(v) => input(format!("sweep file {origin}: slurm = {v}: must be a table ([slurm] with account, partition, ...)")),
+    }
 }
 
 /// The base case (absolute path) and its tree with `[overrides]` applied and validated.
