@@ -1,10 +1,17 @@
-//! `capflow sweep --slurm` on a real SLURM (issue 13): scripts/slurm_cluster.sh starts a
-//! one-node cluster (munged, slurmctld, slurmd on 127.0.0.1, all state under
+//! `capflow sweep --slurm` on a real SLURM: scripts/slurm_cluster.sh starts a one-node
+//! cluster (munged, slurmctld, slurmd on 127.0.0.1, all state under
 //! target/test-out/slurm_cluster) and the `Cluster` guard stops it on every path. The
 //! 2-point capillary quick sweep (Hooke, Skalak; to t = 0.4 s, ΔP still rising), from a
-//! directory whose name has spaces and quotes, runs locally (serial) and as a SLURM job array (`mpirun -n 2` in each task's
-//! allocation); the collected tables agree. A resubmission submits nothing; a dry run after
-//! one point lost its marker writes an array of that point alone.
+//! directory whose name has spaces and quotes, with a `[slurm]` section (an account, srun's
+//! `--mpi=pmix`, a setup line), runs locally (serial) and as a SLURM job array (each point a
+//! 2-rank `srun` job step); the collected tables agree. A resubmission submits nothing; a dry
+//! run after one point lost its marker writes an array of that point alone, with a time limit
+//! from the measured cost per step, and a dry run without the flags of the one before writes
+//! the same script.
+//!
+//! Without the cluster: the job script is POSIX sh (it runs a point under dash, `bash
+//! --posix` and BASH_COMPAT=3.2), and bad `[slurm]` keys and flags exit 2 before anything
+//! is written.
 //!
 //! Needs `slurm-wlm` and `munge` (`scripts/setup.sh --test` installs them).
 
@@ -108,9 +115,19 @@ fn weird_sweep(dir: &Path) -> PathBuf {
     let text = text.replace("base = \"../cases/constricted_capillary_coarse.toml\"", "base = \"base 'cap'.toml\"");
     let text = text.replace("\"time.t_end\" = 1.0", "\"time.t_end\" = 0.4");
     assert!(text.contains("base 'cap'.toml") && text.contains("= 0.4\n"), "{text}");
+    let text = text + SLURM_SECTION;
     std::fs::write(dir.join("quick sweep.toml"), text).unwrap();
     dir.join("quick sweep.toml")
 }
+
+/// The `[slurm]` section of the cluster test: the account reaches the job (SLURM_JOB_ACCOUNT),
+/// the setup line runs in each task, srun starts Open MPI's ranks through PMIx.
+const SLURM_SECTION: &str = r#"
+[slurm]
+account = "capflow-test"
+mpi = "pmix"
+setup = ['echo "task $SLURM_ARRAY_TASK_ID account $SLURM_JOB_ACCOUNT" >>"$SLURM_SUBMIT_DIR/setup.txt"']
+"#;
 
 fn rows(dir: &Path) -> std::collections::HashMap<String, std::collections::HashMap<String, String>> {
     csv_rows(&dir.join("sweep.csv")).into_iter().map(|r| (r["id"].clone(), r)).collect()
@@ -130,7 +147,13 @@ fn a_sweep_on_slurm_equals_the_local_sweep() {
     assert!(bad.is_none(), "the cluster cannot run the sweep: {bad:?}\n{}", cluster.logs());
     assert_eq!(r.code, 0, "{}{}\n{}", r.stdout, r.stderr, cluster.logs());
     let script = std::fs::read_to_string(on_slurm.join("sweep.sbatch")).unwrap();
-    assert!(script.contains("#SBATCH --array=0-1\n") && script.contains("#SBATCH --ntasks=2\n"), "{script}");
+    for want in ["#SBATCH --array=0-1\n", "#SBATCH --ntasks=2\n", "#SBATCH --account=capflow-test\n", "#SBATCH --time=0:17:00\n", "\nsrun --mpi=pmix --ntasks=2 \"$capflow\" run "] {
+        assert!(script.contains(want), "{want:?} in:\n{script}");
+    }
+    assert!(r.stdout.contains("time limit per task 0:17:00 (no --time): 400 steps (t_end/dt of law-hooke) × 0.5 s/step"), "{}", r.stdout);
+    let mut setup: Vec<String> = std::fs::read_to_string(on_slurm.join("setup.txt")).unwrap().lines().map(String::from).collect();
+    setup.sort();
+    assert_eq!(setup, ["task 0 account capflow-test", "task 1 account capflow-test"], "the setup line ran in each task, in the account's job");
     let c = capflow_sweep(&["--collect", on_slurm.to_str().unwrap()]);
     assert_eq!(c.code, 0, "{}", c.stderr);
     let (a, b) = (rows(&on_slurm), rows(&local));
@@ -151,10 +174,127 @@ fn a_sweep_on_slurm_equals_the_local_sweep() {
     assert_eq!(again.code, 0, "{}", again.stderr);
     assert!(again.stdout.contains("nothing to submit"), "{}", again.stdout);
     assert_eq!(jobs(), 1, "a resubmission of a finished sweep submits nothing");
+    resubmissions(&cluster, s, &on_slurm);
+}
+
+/// After one point lost its marker: a dry run with more flags writes an array of that point,
+/// its time limit from the measured cost per step, and prints the script; one without the
+/// flags writes the same script (they are recorded); nothing is submitted.
+fn resubmissions(cluster: &Cluster, s: &str, on_slurm: &Path) {
+    let jobs = || std::fs::read_to_string(on_slurm.join("slurm_jobs.txt")).unwrap().lines().count();
     std::fs::remove_file(on_slurm.join("points/law-skalak/exit.json")).unwrap();
-    let (dry, _) = sweep_on(&cluster, &[s, "--out", on_slurm.to_str().unwrap(), "--slurm", "--ranks", "2", "--dry-run"]);
+    let dry_args = [s, "--out", on_slurm.to_str().unwrap(), "--slurm", "--ranks", "2", "--dry-run"];
+    let (dry, _) = sweep_on(cluster, &[&dry_args[..], &["--qos", "normal", "--sbatch=--comment=capflow"]].concat());
     assert_eq!(dry.code, 0, "{}", dry.stderr);
     let script = std::fs::read_to_string(on_slurm.join("sweep.sbatch")).unwrap();
     assert!(script.contains("#SBATCH --array=1\n"), "only the point without its marker:\n{script}");
+    assert!(script.contains("#SBATCH --qos=normal\n") && script.contains("#SBATCH --comment=capflow\n"), "{script}");
+    assert!(dry.stdout.contains("s/step (measured: the slowest of 1 finished point(s) on 2 rank(s) in DIR)"), "{}", dry.stdout);
+    assert!(dry.stdout.contains(&script) && dry.stdout.contains("would submit 1 array task(s) of 2 task(s) each"), "the dry run prints the script:\n{}", dry.stdout);
+    let (dry, _) = sweep_on(cluster, &dry_args);
+    assert_eq!(dry.code, 0, "{}", dry.stderr);
+    assert_eq!(std::fs::read_to_string(on_slurm.join("sweep.sbatch")).unwrap(), script, "the recorded flags apply again");
     assert_eq!(jobs(), 1);
+}
+
+/// A sweep of one short point (coarse channel to t = 0.01 s) with setup lines, its job
+/// script written by a dry run.
+fn tiny_sweep(root: &Path, slurm: &str) -> PathBuf {
+    std::fs::create_dir_all(root).unwrap();
+    let base = common::root().join("cases/constricted_channel_coarse.toml");
+    let text = format!("base = {:?}\n[overrides]\n\"time.t_end\" = 0.01\n[axes]\n\"capsule.ca_s\" = [0.1]\n{slurm}", base.to_str().unwrap());
+    std::fs::write(root.join("tiny.toml"), text).unwrap();
+    root.join("tiny.toml")
+}
+
+/// The script is POSIX sh: under dash, `bash --posix` and bash emulating 3.2 (no EPOCHREALTIME,
+/// no arrays) it runs its point (one rank: no launcher), `set -u` and all, with setup lines
+/// that use unset variables, and writes a marker with the wall time.
+#[test]
+fn the_job_script_runs_under_dash_and_old_bash() {
+    let root = out_dir("slurm posix");
+    let setup = "[slurm]\nsetup = ['export SETUP_MARK=\"set up $UNSET_IN_SETUP\"', 'echo \"$SETUP_MARK\" >\"$sweep_dir/setup.txt\"']\n";
+    let file = tiny_sweep(&root, setup);
+    let dir = root.join("sweep 'dir'");
+    let dry = capflow_sweep(&[file.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--slurm", "--dry-run", "--time", "10"]);
+    assert_eq!(dry.code, 0, "{}{}", dry.stdout, dry.stderr);
+    let script = dir.join("sweep.sbatch");
+    let text = std::fs::read_to_string(&script).unwrap();
+    assert!(text.contains("#SBATCH --time=10\n") && !text.contains("EPOCHREALTIME") && !text.contains("[@]"), "{text}");
+    let marker = dir.join("points/ca_s-0.1/exit.json");
+    for shell in [&["dash"][..], &["bash", "--posix"], &["env", "BASH_COMPAT=3.2", "bash", "--posix"]] {
+        let _ = std::fs::remove_file(&marker);
+        let mut cmd = common::session_command(shell[0]);
+        cmd.args(&shell[1..]).arg(&script).env("SLURM_ARRAY_TASK_ID", "0").env_remove("EPOCHREALTIME");
+        let out = common::Guarded::spawn(cmd.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped())).wait_with_output();
+        assert!(out.status.success(), "{shell:?}: {:?}\n{}", out.status, String::from_utf8_lossy(&out.stderr));
+        let m = sweeptest::json(&marker);
+        assert_eq!((m["exit"].as_i64(), m["runner"].as_str(), m["ranks"].as_i64()), (Some(0), Some("slurm"), Some(1)), "{shell:?}: {m}");
+        let wall = m["wall_s"].as_f64().unwrap();
+        assert!(wall > 0.0 && wall < 300.0, "{shell:?}: wall_s = {wall}");
+        assert_eq!(common::num(&common::summary(&dir.join("points/ca_s-0.1")), "t_final"), 0.01, "{shell:?}");
+        assert_eq!(std::fs::read_to_string(dir.join("setup.txt")).unwrap(), "set up \n", "{shell:?}: the setup lines ran");
+    }
+}
+
+/// Bad `[slurm]` keys and flags exit 2 naming the key, the value and what is allowed, locally
+/// too, before anything is written; so does a sweep whose time limit cannot be derived.
+#[test]
+fn bad_slurm_settings_exit_2_before_anything_is_written() {
+    let root = out_dir("slurm bad");
+    let cases = [
+        ("acount = \"p1\"\n", "slurm.acount = \"p1\": unknown key \"acount\": allowed are account, partition"),
+        ("mem = \"4 GB\"\n", "slurm.mem = \"4 GB\": a memory size"),
+        ("mem = \"4G\"\nmem-per-cpu = \"1G\"\n", "give one of mem (per node) and mem-per-cpu"),
+        ("cpus-per-task = 0\n", "slurm.cpus-per-task = 0: an integer ≥ 1"),
+        ("launcher = \"mpiexec\"\n", "slurm.launcher = \"mpiexec\": srun"),
+        ("time = \"2h\"\n", "slurm.time = \"2h\": a SLURM time limit"),
+        ("sbatch = [\"--array=0-9\"]\n", "\"--array=0-9\": --array is written by capflow itself"),
+        ("setup = [\"module load x\\nmodule load y\"]\n", "a shell command on one line"),
+    ];
+    for (i, (body, want)) in cases.iter().enumerate() {
+        let file = tiny_sweep(&root.join(i.to_string()), &format!("[slurm]\n{body}"));
+        let out = root.join(i.to_string()).join("out");
+        for extra in [&["--slurm", "--dry-run"][..], &[]] {
+            let r = capflow_sweep(&[&[file.to_str().unwrap(), "--out", out.to_str().unwrap()][..], extra].concat());
+            assert_eq!(r.code, 2, "{body} {extra:?}: {}{}", r.stdout, r.stderr);
+            assert!(r.stderr.contains(want), "{body}: the message names {want:?}:\n{}", r.stderr);
+            assert!(!out.exists(), "{body}: nothing may be written");
+        }
+    }
+    let file = tiny_sweep(&root.join("flags"), "");
+    let out = root.join("flags/out");
+    let flags: [(&[&str], &str); 5] = [
+        (&["--mem", "4 GB"], "--mem \"4 GB\": a memory size"),
+        (&["--cpus-per-task", "zero"], "--cpus-per-task \"zero\": an integer ≥ 1"),
+        (&["--launcher", "mpiexec"], "--launcher \"mpiexec\": srun"),
+        (&["--sbatch=--account=x"], "--account has its own key: account = ..."),
+        (&["--time-factor", "0.5"], "--time-factor \"0.5\": a safety factor, a number ≥ 1"),
+    ];
+    for (args, want) in flags {
+        let r = capflow_sweep(&[&[file.to_str().unwrap(), "--out", out.to_str().unwrap(), "--slurm", "--dry-run"][..], args].concat());
+        assert_eq!(r.code, 2, "{args:?}: {}{}", r.stdout, r.stderr);
+        assert!(r.stderr.contains(want), "{args:?}: {want:?}:\n{}", r.stderr);
+        assert!(!out.exists(), "{args:?}: nothing may be written");
+    }
+    let adaptive = tiny_sweep(&root.join("adaptive"), "");
+    let text = std::fs::read_to_string(&adaptive).unwrap().replace("[overrides]\n", "[overrides]\n\"time.adaptive\" = true\n");
+    std::fs::write(&adaptive, text).unwrap();
+    let r = capflow_sweep(&[adaptive.to_str().unwrap(), "--out", root.join("adaptive/out").to_str().unwrap(), "--slurm", "--dry-run"]);
+    assert_eq!(r.code, 2, "{}{}", r.stdout, r.stderr);
+    assert!(r.stderr.contains("--time is not given and point ca_s-0.1 (capsule.ca_s = 0.1) has no step budget"), "{}", r.stderr);
+}
+
+/// A sweep directory on tmpfs is named in a warning before the script is written.
+#[test]
+fn a_node_local_sweep_directory_is_warned_about() {
+    let root = out_dir("slurm local");
+    let file = tiny_sweep(&root, "");
+    let shm = PathBuf::from("/dev/shm").join(format!("capflow-test-{}", std::process::id()));
+    let r = capflow_sweep(&[file.to_str().unwrap(), "--out", shm.to_str().unwrap(), "--slurm", "--dry-run", "--seconds-per-step", "2"]);
+    let _ = std::fs::remove_dir_all(&shm);
+    assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
+    assert!(r.stderr.contains(&format!("warning: the sweep directory {}: it is under /dev/shm, a node-local temporary directory", shm.display())), "{}", r.stderr);
+    // 10 steps (t_end/Δt) × 2 s × 2 + 10 min
+    assert!(r.stdout.contains("time limit per task 0:11:00 (no --time): 10 steps (t_end/dt of ca_s-0.1) × 2 s/step (seconds-per-step) × 2 (time-factor)"), "{}", r.stdout);
 }

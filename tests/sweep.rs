@@ -1,6 +1,6 @@
-//! `capflow sweep` on this machine (issue 13): the quick sweep with --jobs 2, a rerun that
+//! `capflow sweep` on this machine: the quick sweep with --jobs 2, a rerun that
 //! skips everything, a sweep stopped by SIGTERM and resumed, a failing point, 2 ranks
-//! against serial, bad sweep files, paths with spaces and quotes, and the plots.
+//! against serial, a sweep killed by SIGKILL (no run outlives it) and rerun, bad sweep files, paths with spaces and quotes, and the plots.
 //!
 //! Every process is started through `sweeptest::Proc`, which stops it on drop (panics
 //! included). Nothing waits for a time budget: the tests wait for exits and output lines.
@@ -150,21 +150,74 @@ fn a_failing_point_is_recorded_while_the_others_finish_and_retry_reruns_it() {
     assert_eq!(rows["ca_s-0.3__preinflation-0.1"]["mobility_f"], good["mobility_f"]);
 }
 
-/// Up to t = 0.3 s (before the peak: f = ΔPc / the largest ΔP so far), serial and on 2 ranks.
+/// The 2-point sweep up to t = 0.3 s (before the peak: f = ΔPc / the largest ΔP so far) and
+/// its uninterrupted run on 2 ranks (run once per test process, shared by the tests).
+fn ranks2() -> &'static (PathBuf, PathBuf) {
+    static ONCE: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
+    ONCE.get_or_init(|| {
+        let dir = out_dir("sweep_ranks2");
+        let file = write_sweep(&dir.with_extension("toml"), "\"capsule.ca_s\" = [0.06, 0.3]\n\"capsule.preinflation\" = [0.1]\n", "\"time.t_end\" = 0.3\n");
+        let r = capflow_sweep(&[file.to_str().unwrap(), "--ranks", "2", "--jobs", "1", "--out", dir.to_str().unwrap()]);
+        assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
+        (file, dir)
+    })
+}
+
 #[test]
 fn two_ranks_give_the_serial_mobility_factor() {
-    let (dir, serial) = (out_dir("sweep_ranks2"), out_dir("sweep_ranks1"));
-    let file = write_sweep(&dir.with_extension("toml"), "\"capsule.ca_s\" = [0.06, 0.3]\n\"capsule.preinflation\" = [0.1]\n", "\"time.t_end\" = 0.3\n");
+    let (file, dir) = ranks2();
+    let serial = out_dir("sweep_ranks1");
     let r = capflow_sweep(&[file.to_str().unwrap(), "--jobs", "2", "--out", serial.to_str().unwrap()]);
     assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
-    let r = capflow_sweep(&[file.to_str().unwrap(), "--ranks", "2", "--jobs", "1", "--out", dir.to_str().unwrap()]);
-    assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
-    let (par, ser) = (by_id(&dir), by_id(&serial));
+    let (par, ser) = (by_id(dir), by_id(&serial));
     assert_eq!(par.len(), 2);
     for (id, row) in &par {
         assert_eq!((row["ranks"].as_str(), ser[id]["ranks"].as_str()), ("2", "1"));
         let (a, b) = (f64_of(row, "mobility_f"), f64_of(&ser[id], "mobility_f"));
         assert!(((a - b) / b).abs() < 1e-6, "{id}: f = {a} on 2 ranks, {b} serial");
+    }
+}
+
+/// SIGKILL of the sweep while a point runs under `mpirun -n 2`: mpirun and both ranks die
+/// with it (no orphan run); a rerun waits while another process holds the point's lock,
+/// then runs it from scratch, and the results are the uninterrupted sweep's.
+#[test]
+fn sigkill_of_the_sweep_leaves_no_run_behind_and_the_rerun_equals_the_uninterrupted_sweep() {
+    let (file, reference) = ranks2();
+    let dir = out_dir("sweep_killed");
+    let args = [file.to_str().unwrap(), "--ranks", "2", "--jobs", "1", "--out", dir.to_str().unwrap()];
+    let mut p = Proc::start(&common::bin(), &[&["sweep"], &args[..]].concat());
+    p.wait_for_line(|l| l.starts_with("[1/2] ca_s-0.06__preinflation-0.1: done"));
+    let second = "ca_s-0.3__preinflation-0.1";
+    let series = dir.join("points").join(second).join("series.csv");
+    let stepping = || std::fs::read_to_string(&series).map_or(0, |t| t.lines().count()) >= 20;
+    assert!(sweeptest::wait_until(std::time::Duration::from_secs(300), stepping), "the second point never took 20 steps");
+    let runs = sweeptest::processes_naming(&dir);
+    assert!(runs.len() >= 3, "mpirun and its 2 ranks run the point: {runs:?}");
+    p.signal(nix::sys::signal::Signal::SIGKILL);
+    assert_eq!(p.finish().code, 128 + 9);
+    let gone = sweeptest::wait_until(std::time::Duration::from_secs(10), || sweeptest::processes_naming(&dir).is_empty());
+    assert!(gone, "runs outlived the killed sweep: {:?}", sweeptest::processes_naming(&dir));
+    assert!(!dir.join("points").join(second).join("exit.json").exists());
+    // another process holds the point's lock: the rerun waits and leaves the point alone
+    let lock = std::fs::File::open(dir.join("locks").join(format!("{second}.lock"))).unwrap();
+    let held = nix::fcntl::Flock::lock(lock, nix::fcntl::FlockArg::LockExclusiveNonblock).map_err(|(_, e)| e).unwrap();
+    let mut again = Proc::start(&common::bin(), &[&["sweep"], &args[..]].concat());
+    again.wait_for_line(|l| l.starts_with(&format!("waiting: {second} is still being run by another process")));
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    assert!(stepping(), "a locked point is not reset");
+    drop(held);
+    let r = again.finish();
+    assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
+    assert!(r.stdout.contains(&format!("[1/1] {second}: done")), "only the killed point runs again:\n{}", r.stdout);
+    let (a, b) = (by_id(&dir), by_id(reference));
+    for (id, ra) in &a {
+        assert_eq!((ra["status"].as_str(), ra["ranks"].as_str()), ("done", "2"), "{id}");
+        assert_eq!(ra["steps"], b[id]["steps"], "{id}");
+        for col in ["mobility_f", "dp_peak_ratio", "t_dp_max", "h_min", "u_cg_max", "t_final"] {
+            let (x, y) = (f64_of(ra, col), f64_of(&b[id], col));
+            assert!((x - y).abs() <= 1e-9 * y.abs(), "{id}: {col} = {x} after the kill, {y} uninterrupted");
+        }
     }
 }
 

@@ -39,7 +39,7 @@ pub fn derived_time(sweep: &Sweep, dir: &Path, what: (&[usize], usize, &[String]
         let case = crate::case::from_str(&sweep.base_text(), &sweep.base.display().to_string(), &sets)?;
         let steps = case.max_steps.map(|k| (k as f64, "time.max_steps")).or_else(|| match case.time {
             None => Some((1.0, "a steady solve")),
-            Some((dt, t_end)) if !case.adaptive() => Some(((t_end / dt).ceil(), "t_end/dt")),
+            Some((dt, t_end)) if !case.adaptive() => Some(((t_end / dt * (1.0 - 1e-12)).ceil(), "t_end/dt")),
             Some(_) => None,
         });
         let loop_s = match (steps, case.max_wall) {

@@ -39,20 +39,35 @@ const OWN: [&str; 4] = ["--array", "--output", "--job-name", "--ntasks"];
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", default)]
 pub struct Settings {
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub account: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub partition: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub qos: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub time: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub mem: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub mem_per_cpu: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub cpus_per_task: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub constraint: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub ntasks: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub launcher: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub mpi: Option<String>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub sbatch: Vec<String>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub setup: Vec<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub seconds_per_step: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub time_factor: Option<f64>,
 }
 

@@ -206,3 +206,37 @@ pub fn plot(dir: &Path) -> Output {
     let script = super::common::root().join("scripts/plot_sweep.py");
     Proc::start(&python(), &[script.to_str().unwrap(), dir.to_str().unwrap()]).finish()
 }
+
+/// The live (not zombie) processes, other than this one, whose command line names `dir`
+/// (a sweep's point runs: `capflow run ... --out DIR/points/ID`, mpirun and its ranks).
+pub fn processes_naming(dir: &Path) -> Vec<(u32, String)> {
+    let needle = dir.to_str().expect("a UTF-8 path");
+    let mut found = Vec::new();
+    let Ok(entries) = std::fs::read_dir("/proc") else { return found };
+    for e in entries.flatten() {
+        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else { continue };
+        if pid == std::process::id() {
+            continue;
+        }
+        let Ok(cmdline) = std::fs::read(format!("/proc/{pid}/cmdline")) else { continue };
+        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+        let state = stat.rfind(')').and_then(|i| stat[i + 1..].split_whitespace().next().map(String::from)).unwrap_or_default();
+        if cmdline.contains(needle) && state != "Z" && state != "X" {
+            found.push((pid, cmdline));
+        }
+    }
+    found
+}
+
+/// Wait (up to `limit`) until `f` holds; whether it did.
+pub fn wait_until(limit: Duration, mut f: impl FnMut() -> bool) -> bool {
+    let t0 = Instant::now();
+    while t0.elapsed() < limit {
+        if f() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    f()
+}
