@@ -9,7 +9,10 @@
 #   export SLURM_CONF=DIR/slurm.conf      # then sbatch, squeue, sinfo use this cluster
 #
 # `start` prints the SLURM_CONF line; on any failure it stops what it started and prints the
-# daemons' logs. The partition is `debug` (default), one node with the machine's CPUs.
+# daemons' logs. The partition is `debug` (default), one node with the machine's CPUs. No
+# accounting database: accounts are not enforced, so any `--account` is accepted (the test's
+# `account = "capflow-test"` reaches the job as SLURM_JOB_ACCOUNT). MpiDefault=none, as on many
+# centres: Open MPI's ranks need `srun --mpi=pmix` (`[slurm] mpi = "pmix"`).
 set -Eeuo pipefail
 
 usage() {

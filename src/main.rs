@@ -153,6 +153,9 @@ struct SweepArgs {
     /// SLURM tasks per point (default: --ranks).
     #[arg(long, requires = "slurm")]
     ntasks: Option<String>,
+    /// At most this many array tasks at once (slurm.array-limit: --array=...%N).
+    #[arg(long, requires = "slurm", value_name = "N")]
+    array_limit: Option<String>,
     /// How a point's ranks start: srun (default) or mpirun (slurm.launcher).
     #[arg(long, requires = "slurm")]
     launcher: Option<String>,
@@ -277,6 +280,7 @@ fn slurm_flags(a: &SweepArgs) -> Result<capflow::sweep::slurm::Options> {
         ("cpus-per-task", &a.cpus_per_task),
         ("constraint", &a.constraint),
         ("ntasks", &a.ntasks),
+        ("array-limit", &a.array_limit),
         ("launcher", &a.launcher),
         ("mpi", &a.mpi),
         ("seconds-per-step", &a.seconds_per_step),

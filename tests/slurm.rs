@@ -298,3 +298,29 @@ fn a_node_local_sweep_directory_is_warned_about() {
     // 10 steps (t_end/Δt) × 2 s × 2 + 10 min
     assert!(r.stdout.contains("time limit per task 0:11:00 (no --time): 10 steps (t_end/dt of ca_s-0.1) × 2 s/step (seconds-per-step) × 2 (time-factor)"), "{}", r.stdout);
 }
+
+/// docs/clusters.md cannot drift: its `[slurm]` table has a row for every key and none other,
+/// its complete example is sweeps/table_5_3_cluster.toml, and that example's dry run writes
+/// the documented lines.
+#[test]
+fn the_cluster_docs_match_the_keys_and_the_example() {
+    let doc = std::fs::read_to_string(common::root().join("docs/clusters.md")).unwrap();
+    let section = doc.split("## The `[slurm]` section").nth(1).unwrap().split("\n## ").next().unwrap();
+    let documented: std::collections::BTreeSet<&str> =
+        section.lines().filter_map(|l| l.strip_prefix("| `")).filter_map(|l| l.split('`').next()).collect();
+    let keys: std::collections::BTreeSet<&str> = capflow::sweep::settings::KEYS.into_iter().collect();
+    assert_eq!(documented, keys, "docs/clusters.md's [slurm] table against settings::KEYS");
+    let file = common::root().join("sweeps/table_5_3_cluster.toml");
+    let example = std::fs::read_to_string(&file).unwrap();
+    assert!(doc.contains(&format!("```toml\n{example}```")), "docs/clusters.md shows sweeps/table_5_3_cluster.toml as it is");
+    let out = out_dir("slurm example");
+    let r = capflow_sweep(&[file.to_str().unwrap(), "--slurm", "--ranks", "4", "--dry-run", "--out", out.to_str().unwrap()]);
+    assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
+    let script = std::fs::read_to_string(out.join("sweep.sbatch")).unwrap();
+    let lines: Vec<&str> = script.lines().filter(|l| l.starts_with("#SBATCH") || l.starts_with("srun ") || l.starts_with("module ")).collect();
+    for l in &lines {
+        assert!(doc.contains(&format!("\n{l}\n")), "the documented script has {l:?}");
+    }
+    assert_eq!(lines.len(), 16, "{lines:?}");
+    assert!(doc.contains(r.stdout.lines().nth(1).unwrap()), "the documented time line: {}", r.stdout);
+}

@@ -11,6 +11,7 @@
 //! cpus-per-task = 1            # --cpus-per-task
 //! constraint = "cascadelake"   # --constraint
 //! ntasks = 4                   # --ntasks (default: the ranks per point)
+//! array-limit = 20             # at most 20 array tasks at once (--array=...%20)
 //! launcher = "srun"            # srun (default) or mpirun
 //! mpi = "pmix"                 # srun --mpi=TYPE (default: the cluster's MpiDefault)
 //! sbatch = ["--mail-type=END"] # more #SBATCH lines
@@ -27,8 +28,8 @@ use crate::error::{input, Error, Result};
 use serde::{Deserialize, Serialize};
 
 /// The keys of `[slurm]` (and, with `--`, the flags).
-pub const KEYS: [&str; 15] = [
-    "account", "partition", "qos", "time", "mem", "mem-per-cpu", "cpus-per-task", "constraint", "ntasks",
+pub const KEYS: [&str; 16] = [
+    "account", "partition", "qos", "time", "mem", "mem-per-cpu", "cpus-per-task", "constraint", "ntasks", "array-limit",
     "launcher", "mpi", "sbatch", "setup", "seconds-per-step", "time-factor",
 ];
 
@@ -57,6 +58,8 @@ pub struct Settings {
     pub constraint: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ntasks: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub array_limit: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub launcher: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -109,9 +112,13 @@ impl Settings {
             "constraint" => self.constraint = Some(name(v, "_.-,&|[]*:()!").ok_or_else(|| bad("a SLURM constraint: features of letters, digits, _ . - joined by & | , with [ ] * ( ) ! :"))?),
             "time" => self.time = Some(text(v).filter(|t| parse_time(t).is_some()).ok_or_else(|| bad("a SLURM time limit: minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM, D-HH:MM:SS, or unlimited (e.g. 90, 2:00:00, 1-12:00:00)"))?),
             "mem" | "mem-per-cpu" => *self.text_mut(key) = Some(text(v).filter(|m| is_memory(m)).ok_or_else(|| bad("a memory size: an integer of megabytes, or with the suffix K, M, G or T (e.g. 4000, 500M, 4G)"))?),
-            "cpus-per-task" | "ntasks" => {
+            "cpus-per-task" | "ntasks" | "array-limit" => {
                 let n = integer(v).filter(|n| *n >= 1).ok_or_else(|| bad("an integer ≥ 1"))?;
-                *if key == "ntasks" { &mut self.ntasks } else { &mut self.cpus_per_task } = Some(n);
+                *match key {
+                    "ntasks" => &mut self.ntasks,
+                    "array-limit" => &mut self.array_limit,
+                    _ => &mut self.cpus_per_task,
+                } = Some(n);
             }
             "launcher" => self.launcher = Some(text(v).filter(|l| l == "srun" || l == "mpirun").ok_or_else(|| bad("srun (a job step of SLURM's, the default) or mpirun"))?),
             "mpi" => self.mpi = Some(name(v, "_").ok_or_else(|| bad("an MPI plugin type of srun --mpi (e.g. pmix, pmi2, none; `srun --mpi=list` shows the cluster's)"))?),
@@ -163,6 +170,7 @@ impl Settings {
             cpus_per_task: over.cpus_per_task.or(self.cpus_per_task),
             constraint: pick(&self.constraint, &over.constraint),
             ntasks: over.ntasks.or(self.ntasks),
+            array_limit: over.array_limit.or(self.array_limit),
             launcher: pick(&self.launcher, &over.launcher),
             mpi: pick(&self.mpi, &over.mpi),
             sbatch: list(&self.sbatch, &over.sbatch),

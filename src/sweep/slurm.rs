@@ -145,8 +145,9 @@ pub fn array_spec(todo: &[usize]) -> String {
 
 /// The `#SBATCH` lines.
 fn sbatch_lines(name: &str, todo: &[usize], ntasks: usize, s: &Settings) -> String {
+    let limit = s.array_limit.map_or(String::new(), |n| format!("%{n}"));
     let mut out = format!(
-        "#SBATCH --job-name=capflow-{name}\n#SBATCH --array={}\n#SBATCH --ntasks={ntasks}\n#SBATCH --output=slurm-%A_%a.out\n",
+        "#SBATCH --job-name=capflow-{name}\n#SBATCH --array={}{limit}\n#SBATCH --ntasks={ntasks}\n#SBATCH --output=slurm-%A_%a.out\n",
         array_spec(todo)
     );
     let keyed = [
@@ -326,7 +327,7 @@ mod tests {
         assert_eq!(launch_words(4, &s), "srun --mpi=pmix --ntasks=4 --cpus-per-task=2 ");
         s.launcher = Some("mpirun".into());
         assert_eq!(launch_words(2, &s), "mpirun -n 2 ");
-        let lines = sbatch_lines("x", &[0, 1], 2, &Settings { account: Some("p1".into()), sbatch: vec!["--mail-type=END".into()], ..Default::default() });
-        assert!(lines.contains("#SBATCH --account=p1\n") && lines.ends_with("#SBATCH --mail-type=END\n"), "{lines}");
+        let lines = sbatch_lines("x", &[0, 1], 2, &Settings { account: Some("p1".into()), array_limit: Some(1), sbatch: vec!["--mail-type=END".into()], ..Default::default() });
+        assert!(lines.contains("#SBATCH --array=0-1%1\n") && lines.contains("#SBATCH --account=p1\n") && lines.ends_with("#SBATCH --mail-type=END\n"), "{lines}");
     }
 }
