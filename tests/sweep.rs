@@ -185,6 +185,7 @@ fn two_ranks_give_the_serial_mobility_factor() {
 fn sigkill_of_the_sweep_leaves_no_run_behind_and_the_rerun_equals_the_uninterrupted_sweep() {
     let (file, reference) = ranks2();
     let dir = out_dir("sweep_killed");
+    let _orphans = sweeptest::KillNaming(dir.clone());
     let args = [file.to_str().unwrap(), "--ranks", "2", "--jobs", "1", "--out", dir.to_str().unwrap()];
     let mut p = Proc::start(&common::bin(), &[&["sweep"], &args[..]].concat());
     p.wait_for_line(|l| l.starts_with("[1/2] ca_s-0.06__preinflation-0.1: done"));

@@ -240,3 +240,15 @@ pub fn wait_until(limit: Duration, mut f: impl FnMut() -> bool) -> bool {
     }
     f()
 }
+
+/// On drop (the test passed or panicked), SIGKILL for every process whose command line names
+/// the directory: what a failing test would otherwise leave running.
+pub struct KillNaming(pub PathBuf);
+
+impl Drop for KillNaming {
+    fn drop(&mut self) {
+        for (pid, _) in processes_naming(&self.0) {
+            let _ = kill(Pid::from_raw(pid as i32), Signal::SIGKILL);
+        }
+    }
+}
