@@ -283,6 +283,10 @@ fn bad_slurm_settings_exit_2_before_anything_is_written() {
     let r = capflow_sweep(&[adaptive.to_str().unwrap(), "--out", root.join("adaptive/out").to_str().unwrap(), "--slurm", "--dry-run"]);
     assert_eq!(r.code, 2, "{}{}", r.stdout, r.stderr);
     assert!(r.stderr.contains("--time is not given and point ca_s-0.1 (capsule.ca_s = 0.1) has no step budget"), "{}", r.stderr);
+    let broken = tiny_sweep(&root.join("broken"), "[slurm]\nsetup = [\"if true; then echo x\"]\n");
+    let r = capflow_sweep(&[broken.to_str().unwrap(), "--out", root.join("broken/out").to_str().unwrap(), "--slurm", "--dry-run"]);
+    assert_eq!(r.code, 2, "{}{}", r.stdout, r.stderr);
+    assert!(r.stderr.contains("the job script does not parse") && r.stderr.contains("if true; then echo x"), "{}", r.stderr);
 }
 
 /// A sweep directory on tmpfs is named in a warning before the script is written.

@@ -63,6 +63,15 @@ struct Running {
     _lock: Option<Flock<File>>,
 }
 
+/// What starting a point gave.
+enum Start {
+    Running(Running),
+    /// Another process holds the point's lock.
+    Busy,
+    /// The point finished (elsewhere) while this sweep waited for its lock.
+    Finished,
+}
+
 /// The points still to start: queued, or waiting for a lock that another process holds.
 struct Queue {
     todo: VecDeque<usize>,
@@ -72,19 +81,20 @@ struct Queue {
 
 impl Queue {
     /// Start queued points while fewer than `jobs` run; a point whose lock is held waits.
-    fn fill(&mut self, running: &mut BTreeMap<usize, Running>, jobs: usize, start: &mut dyn FnMut(usize) -> Result<Option<Running>>, tell: &dyn Fn(usize)) -> Result<()> {
+    fn fill(&mut self, running: &mut BTreeMap<usize, Running>, jobs: usize, start: &mut dyn FnMut(usize) -> Result<Start>, tell: &dyn Fn(usize, bool)) -> Result<()> {
         while running.len() < jobs {
             let Some(i) = self.todo.pop_front() else { break };
             match start(i)? {
-                Some(r) => {
+                Start::Running(r) => {
                     running.insert(i, r);
                 }
-                None => {
+                Start::Busy => {
                     if self.told.insert(i) {
-                        tell(i);
+                        tell(i, false);
                     }
                     self.waiting.push(i);
                 }
+                Start::Finished => tell(i, true),
             }
         }
         Ok(())
@@ -106,9 +116,13 @@ pub fn run(sweep: &Sweep, dir: &Path, todo: &[usize], jobs: usize, ranks: usize,
     let mut running: BTreeMap<usize, Running> = BTreeMap::new();
     let mut progress = Progress { total: todo.len(), finished: 0, failed: 0, start: Instant::now() };
     let mut stop: Option<(Signal, Instant)> = None;
-    let tell = |i: usize| {
+    let tell = |i: usize, finished: bool| {
         let id = &sweep.points[i].id;
-        println!("waiting: {id} is still being run by another process ({} is locked); it starts when that ends", lock_path(dir, id).display());
+        if finished {
+            println!("skipped: {id} was finished by the process that held its lock");
+        } else {
+            println!("waiting: {id} is still being run by another process ({} is locked); it starts when that ends", lock_path(dir, id).display());
+        }
     };
     loop {
         if stop.is_none() {
@@ -210,12 +224,16 @@ fn exit_code(status: &std::result::Result<ExitStatus, String>) -> i32 {
 }
 
 /// Start point `i` in a fresh directory, in its own process group, holding its lock; a
-/// waiter thread reports its end. None when another process holds the point's lock. A run
-/// that cannot start is reported at once (exit 127, the reason in run.log).
-fn launch(sweep: &Sweep, dir: &Path, exe: &Path, what: (usize, usize, &[String]), tx: &Sender<Event>) -> Result<Option<Running>> {
+/// waiter thread reports its end. `Busy` when another process holds the point's lock,
+/// `Finished` when the point has finished meanwhile. A run that cannot start is reported at
+/// once (exit 127, the reason in run.log).
+fn launch(sweep: &Sweep, dir: &Path, exe: &Path, what: (usize, usize, &[String]), tx: &Sender<Event>) -> Result<Start> {
     let (i, ranks, extra) = what;
-    let Some(lock) = lock_point(dir, &sweep.points[i].id)? else { return Ok(None) };
+    let Some(lock) = lock_point(dir, &sweep.points[i].id)? else { return Ok(Start::Busy) };
     let pdir = point::dir(dir, &sweep.points[i].id);
+    if matches!(point::state(&pdir), point::State::Done(_)) {
+        return Ok(Start::Finished);
+    }
     let io_err = |e: std::io::Error| Error::Input(format!("{}: {e}", pdir.display()));
     point::reset(&pdir).map_err(io_err)?;
     let log = std::fs::File::create(pdir.join(point::LOG)).map_err(io_err)?;
@@ -231,13 +249,13 @@ fn launch(sweep: &Sweep, dir: &Path, exe: &Path, what: (usize, usize, &[String])
                 let status = child.wait().map_err(|e| e.to_string());
                 let _ = tx.send(Event::Exited(i, status));
             });
-            Ok(Some(Running { pid: Some(pid), start, stopped: false, _lock: Some(lock) }))
+            Ok(Start::Running(Running { pid: Some(pid), start, stopped: false, _lock: Some(lock) }))
         }
         Err(e) => {
             let msg = format!("error: could not start {:?}: {e}", cmd.get_program());
             let _ = std::fs::write(pdir.join(point::LOG), format!("{msg}\n"));
             let _ = tx.send(Event::Exited(i, Err(msg)));
-            Ok(Some(Running { pid: None, start, stopped: false, _lock: None }))
+            Ok(Start::Running(Running { pid: None, start, stopped: false, _lock: None }))
         }
     }
 }

@@ -103,9 +103,11 @@ fn record(dir: &Path, flags: &Settings, s: &Settings) -> Result<()> {
     crate::output::write_json_atomic(&path, &v).map_err(|e| Error::Input(format!("cannot write {}: {}", path.display(), e.0)))
 }
 
-/// `sh -n` on the script: a setup line that breaks the script's syntax is an input error.
+/// `bash -n` on the script (`sh -n` without bash): a setup line that breaks the script's
+/// syntax is an input error.
 fn check_syntax(path: &Path, s: &Settings) -> Result<()> {
-    let Ok(out) = Command::new("sh").arg("-n").arg(path).stdin(Stdio::null()).output() else { return Ok(()) };
+    let shell = if local::on_path("bash").is_some() { "bash" } else { "sh" };
+    let Ok(out) = Command::new(shell).arg("-n").arg(path).stdin(Stdio::null()).output() else { return Ok(()) };
     if out.status.success() {
         return Ok(());
     }
