@@ -461,25 +461,33 @@ def save_network(pn, path):
     op.io.network_to_csv(network=net, filename=base)
 
 
-class JacobiCG(op.solvers.IterativeSolver):
-    """Conjugate gradients preconditioned by the diagonal (scipy), warm-started by StokesFlow."""
+class AmgCG(op.solvers.DirectSolver):
+    """CG preconditioned by smoothed-aggregation AMG (pyamg, installed with OpenPNM), on the
+    symmetric system of the free pores: StokesFlow's rows of the fixed-pressure pores (a lone
+    diagonal) are eliminated into the right-hand side; warm-started from the last pressures."""
+
+    def __init__(self, tol=1e-13):
+        super().__init__()
+        self.tol = tol
 
     def solve(self, A, b, **kwargs):
-        from scipy.sparse.linalg import cg
+        import pyamg
         A = A.tocsr()
         d = A.diagonal()
-        M = _diag_inverse(d)
+        nnz = np.diff(A.indptr)
+        fixed = (nnz == 1) & (d != 0)
+        free = ~fixed
+        x = np.zeros_like(b, dtype=float)
+        x[fixed] = b[fixed] / d[fixed]
+        Aff = A[free][:, free]
+        rhs = b[free] - A[free][:, fixed] @ x[fixed]
+        sgn = 1.0 if Aff.diagonal().mean() > 0 else -1.0
+        Aff, rhs = sgn * Aff, sgn * rhs
         x0 = kwargs.get("x0")
-        try:
-            x, info = cg(A, b, x0=x0, rtol=self.tol, atol=0.0, M=M, maxiter=20 * A.shape[0])
-        except TypeError:
-            x, info = cg(A, b, x0=x0, tol=self.tol, atol=0.0, M=M, maxiter=20 * A.shape[0])
-        return x, info
-
-
-def _diag_inverse(d):
-    from scipy.sparse import diags
-    return diags(1.0 / np.where(d != 0, d, 1.0))
+        ml = pyamg.smoothed_aggregation_solver(Aff, symmetry="symmetric")
+        y = ml.solve(rhs, x0=None if x0 is None else x0[free], tol=self.tol, accel="cg", maxiter=500)
+        x[free] = y
+        return x, 0
 
 
 class Flow:
@@ -498,10 +506,13 @@ class Flow:
         self.inlet, self.outlet = np.flatnonzero(pn["pore.inlet"]), np.flatnonzero(pn["pore.outlet"])
         self.sf.set_value_BC(pores=self.inlet, values=1.0)
         self.sf.set_value_BC(pores=self.outlet, values=0.0)
+        inl = np.asarray(pn["pore.inlet"], bool)
+        self.in0 = inl[pn.conns[:, 0]] & ~inl[pn.conns[:, 1]]
+        self.in1 = inl[pn.conns[:, 1]] & ~inl[pn.conns[:, 0]]
         if solver == "auto":
             solver = "direct" if pn.Np <= 3000 else "cg"
         self.solver_name = solver
-        self.solver = op.solvers.ScipySpsolve() if solver == "direct" else JacobiCG(tol=1e-12)
+        self.solver = op.solvers.ScipySpsolve() if solver == "direct" else AmgCG(tol=1e-13)
         self.p = None
         self.solves = 0
         self.solve_s = 0.0
@@ -511,15 +522,19 @@ class Flow:
         and the total flow."""
         t0 = time.perf_counter()
         self.phase["throat.hydraulic_conductance"] = g
-        if self.solver_name == "cg" and self.p is not None:
-            self.sf.run(solver=self.solver, x0=self.p)
+        if self.solver_name == "cg":
+            # StokesFlow's system, solved once (its run() iterates an iterative solver to its own
+            # convergence test, which this linear problem does not need)
+            self.sf._update_A_and_b()
+            p, _ = self.solver.solve(self.sf.A, self.sf.b, x0=self.p)
         else:
             self.sf.run(solver=self.solver)
-        p = np.array(self.sf["pore.pressure"], float)
+            p = np.array(self.sf["pore.pressure"], float)
         self.p = p
         c = self.pn.conns
         q_t = g * (p[c[:, 0]] - p[c[:, 1]])
-        q = float(np.sum(self.sf.rate(pores=self.inlet, mode="group")))
+        # the inflow: what leaves the inlet pores through throats to free pores
+        q = float(np.sum(q_t[self.in0]) - np.sum(q_t[self.in1]))
         self.solves += 1
         self.solve_s += time.perf_counter() - t0
         return p, q_t, abs(q)
@@ -1136,7 +1151,8 @@ def add_run_options(ap):
                    help="a throat whose own beta is not the map's: the map's beta (nearest) or the --outside rule (nearest)")
     g.add_argument("--below-map", default="ramp", choices=["ramp", "free"], help="1 < a/r_t < the map's smallest (ramp)")
     g.add_argument("--held-conductance", type=float, default=1e-6, help="conductance left by a held capsule, x g0 (1e-6)")
-    g.add_argument("--solver", default="auto", choices=["auto", "direct", "cg"], help="pressure solver (auto: direct up to 3000 pores)")
+    g.add_argument("--solver", default="auto", choices=["auto", "direct", "cg"],
+                   help="pressure solver: direct (SuperLU) or cg (AMG-preconditioned CG) (auto: direct up to 3000 pores)")
     g.add_argument("--band", action="store_true", help="also run with f -/+ f_error: the map's error on K/K0")
     ap.add_argument("--json", action="store_true", help="print the summary and history as JSON")
     ap.add_argument("--plot", metavar="PREFIX", help="write PREFIXbreakthrough.png, ...resistance_factor, flow_split, held")
