@@ -704,6 +704,7 @@ class Model:
         conc = a.concentration if a.capsules is None else a.capsules / (a.inject_pv * self.pore_volume)
         gs_zero = a.modulus == 0.0
         extra = np.zeros(pn.Nt)          # extra resistance integral over the last step, per throat
+        prev_dt = dt
         v_in = 0.0
         injected = 0
         t = 0.0
@@ -718,7 +719,7 @@ class Model:
             held_mask = np.zeros(pn.Nt, bool)
             hc = caps.state[:caps.n] == HELD
             held_mask[caps.throat[:caps.n][hc]] = True
-            g = g0 / (1.0 + g0 * extra / dt_s)
+            g = g0 / (1.0 + g0 * extra / prev_dt)
             g = np.where(held_mask, a.held_conductance * g0, g)
             _, qu_t, qu = self.flow.solve(g)
             scale = q_target / qu if a.drive == "rate" else dp0
@@ -764,6 +765,7 @@ class Model:
             if budget_new is not None:
                 caps.budget[idx] = budget_new
             extra = np.zeros(pn.Nt)
+            prev_dt = dt_s
             produced_step = self.advance(q_t, dpt, extra, gs_zero, t + dt_s)
             t += dt_s
             step += 1
@@ -1211,10 +1213,10 @@ def prepare(args):
     if args.rate is None or args.drive == "pressure":
         # the rate of a Darcy velocity of 1 mm/s over the inlet face (bounding box)
         ax = getattr(pn, "settings_axis", 0)
-        ext = pn.coords.max(axis=0) - pn.coords.min(axis=0)
-        if args.network is None:
-            sp = args.spacing
-            ext = np.array([(n - 1) * sp for n in args.shape]) + sp
+        # the bounding box of the pore centres widened by the median throat length (a lattice's
+        # n x spacing)
+        d = np.linalg.norm(pn.coords[pn.conns[:, 0]] - pn.coords[pn.conns[:, 1]], axis=1)
+        ext = pn.coords.max(axis=0) - pn.coords.min(axis=0) + float(np.median(d))
         area = float(np.prod([ext[i] for i in range(3) if i != ax]))
         if args.rate is None:
             args.rate = 1e-3 * area
