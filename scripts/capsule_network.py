@@ -123,41 +123,46 @@ def tail_exponent(ca, excess, prev, n):
     return max(1.0, math.log(excess[prev] / excess[n]) / math.log(ca[n] / ca[prev]))
 
 
-class Corner:
-    """One (ā, α) node's column in Ca_s: m (passage mean), f, f_error and sealed at any Ca_s.
+class Column:
+    """One quantity (f with its error, or m) of one (ā, α) node's column in Ca_s.
 
-    Between two ok nodes: PCHIP in ln Ca_s over their run of consecutive ok nodes (m, f),
-    linear in ln Ca_s (f_error); failed nodes dropped (the PCHIP of the column without them);
-    next to a sealed node: sealed, with the nearest ok node's values; below the column: the
-    lowest node's values; above the highest ok node N: m - 1 and 1/f - 1 decay as
-    (Ca_s/Ca_N)^-p (p >= 1 from the two highest ok nodes), f_error keeps N's relative error."""
+    `nodes` are (Ca_s, status, value, error): status "ok" (with a value), "sealed" or "failed"
+    (an ok node without this quantity counts as failed for it). Between two ok nodes that are
+    neighbours in the full column: PCHIP in ln Ca_s over their run of consecutive ok nodes
+    (`capflow mobility`'s rule); across failed nodes: the PCHIP of the column without them;
+    the error linear in ln Ca_s; next to a sealed node: sealed, with the nearest ok node's
+    values; below the column: the lowest node's; above the highest ok node N: the excess
+    (1/f - 1, or m - 1) decays as (Ca_s/Ca_N)^-p (p >= 1 from the two highest ok nodes), the
+    error keeps N's relative error."""
 
-    def __init__(self, nodes, where):
+    def __init__(self, nodes, where, kind):
+        self.kind = kind
         full = sorted(nodes, key=lambda n: n[0])
         ca_full = np.array([n[0] for n in full])
         if np.unique(ca_full).size != ca_full.size:
             raise UserError(f"{where}: two nodes at the same Ca_s")
-        status = [n[1] for n in full]
-        m_full = np.array([n[2] if n[1] == "ok" else np.nan for n in full])
-        f_full = np.array([n[3] if n[1] == "ok" else np.nan for n in full])
-        e_full = np.array([(n[4] or 0.0) if n[1] == "ok" else np.nan for n in full])
+        status = [n[1] if not (n[1] == "ok" and n[2] is None) else "failed" for n in full]
+        v_full = np.array([n[2] if st == "ok" else np.nan for n, st in zip(full, status)])
+        e_full = np.array([(n[3] or 0.0) if st == "ok" else np.nan for n, st in zip(full, status)])
         self.index = np.array([k for k, st in enumerate(status) if st != "failed"], dtype=int)
-        if self.index.size == 0:
-            raise UserError(f"{where}: no ok node with f and dp_mean_passage_ratio")
-        self.ca, self.m, self.f, self.e = (ca_full[self.index], m_full[self.index], f_full[self.index],
-                                           e_full[self.index])
+        if self.index.size == 0 or not any(st == "ok" for st in status):
+            raise UserError(f"{where}: no ok node with {'f' if kind == 'f' else 'dp_mean_passage_ratio'}")
+        self.ca, self.v, self.e = ca_full[self.index], v_full[self.index], e_full[self.index]
         self.sealed = np.array([status[k] == "sealed" for k in self.index], dtype=bool)
         self.ok = np.flatnonzero(~self.sealed)
-        if self.ok.size == 0:
-            raise UserError(f"{where}: no ok node with f and dp_mean_passage_ratio")
-        strict_full, self.strict = pchip_runs(ca_full, (m_full, f_full), np.array([st != "ok" for st in status]))
+        strict_full, self.strict = pchip_runs(ca_full, (v_full,), np.array([st != "ok" for st in status]))
         self.strict_of = strict_full[self.index]
-        self.loose_of, self.loose = pchip_runs(self.ca, (self.m, self.f), self.sealed)
+        self.loose_of, self.loose = pchip_runs(self.ca, (self.v,), self.sealed)
         n = self.ok[-1]
         prev = self.ok[-2] if self.ok.size > 1 else None
-        self.tail = (self.ca[n], self.m[n] - 1.0, tail_exponent(self.ca, self.m - 1.0, prev, n),
-                     1.0 / self.f[n] - 1.0, tail_exponent(self.ca, 1.0 / self.f - 1.0, prev, n),
-                     self.e[n] / self.f[n])
+        ex = self.excess(self.v)
+        self.tail = (self.ca[n], ex[n], tail_exponent(self.ca, ex, prev, n), self.e[n] / self.v[n])
+
+    def excess(self, v):
+        return 1.0 / v - 1.0 if self.kind == "f" else v - 1.0
+
+    def from_excess(self, x):
+        return 1.0 / (1.0 + x) if self.kind == "f" else 1.0 + x
 
     def nearest_ok(self, ca):
         d = np.abs(np.log(ca)[:, None] - np.log(self.ca[self.ok])[None, :])
@@ -165,7 +170,7 @@ class Corner:
 
     def __call__(self, ca):
         ca = np.asarray(ca, dtype=float)
-        m, f, e = np.empty_like(ca), np.empty_like(ca), np.empty_like(ca)
+        v, e = np.empty_like(ca), np.empty_like(ca)
         sealed = np.zeros(ca.shape, dtype=bool)
         n_last = self.ca.size - 1
         below, above = ca < self.ca[0], ca > self.ca[-1]
@@ -180,27 +185,37 @@ class Corner:
         near = sealed | below
         if near.any():
             k = self.nearest_ok(ca[near])
-            m[near], f[near], e[near] = self.m[k], self.f[k], self.e[k]
+            v[near], e[near] = self.v[k], self.e[k]
         node_ok = on_node & ~sealed
-        m[node_ok], f[node_ok], e[node_ok] = self.m[i[node_ok]], self.f[i[node_ok]], self.e[i[node_ok]]
+        v[node_ok], e[node_ok] = self.v[i[node_ok]], self.e[i[node_ok]]
         interp = between & ~sealed
         neighbours = self.index[j] == self.index[i] + 1
         for runs, run_of, use in ((self.strict, self.strict_of, neighbours), (self.loose, self.loose_of, ~neighbours)):
-            for r, (pm, pf) in enumerate(runs):
+            for r, (pv,) in enumerate(runs):
                 sel = interp & use & (run_of[i] == r)
-                x = np.log(ca[sel])
-                m[sel], f[sel] = pm(x), pf(x)
+                v[sel] = pv(np.log(ca[sel]))
         if interp.any():
             x0, x1 = np.log(self.ca[i[interp]]), np.log(self.ca[j[interp]])
             t = (np.log(ca[interp]) - x0) / (x1 - x0)
             e[interp] = (1.0 - t) * self.e[i[interp]] + t * self.e[j[interp]]
         if above.any():
-            ca_n, em, pm_, ef, pf_, rel = self.tail
-            s = ca[above] / ca_n
-            m[above] = 1.0 + em * s ** -pm_
-            f[above] = 1.0 / (1.0 + ef * s ** -pf_)
-            e[above] = rel * f[above]
-        return m, f, e, sealed
+            ca_n, ex, p, rel = self.tail
+            v[above] = self.from_excess(ex * (ca[above] / ca_n) ** -p)
+            e[above] = rel * v[above]
+        return v, e, sealed
+
+
+class Corner:
+    """One (ā, α) node: f (with f_error) and m = dp_mean_passage_ratio, each its own Column."""
+
+    def __init__(self, nodes, where):
+        self.f = Column([(n[0], n[1], n[3], n[4]) for n in nodes], where, "f")
+        self.m = Column([(n[0], n[1], n[2], None) for n in nodes], where, "m")
+
+    def __call__(self, ca):
+        f, e, sf = self.f(ca)
+        m, _, sm = self.m(ca)
+        return m, f, e, sf | sm
 
 
 class MobilityMap:
@@ -236,7 +251,7 @@ class MobilityMap:
             m, f, err = number(r["dp_mean_passage_ratio"]), number(r["f"]), number(r.get("f_error", ""))
             if status not in ("ok", "sealed", "failed", "pending", "excluded"):
                 raise UserError(f"--map {path}: status {status!r}; allowed: ok, sealed, failed, pending, excluded")
-            if status in ("pending", "excluded") or (status == "ok" and (m is None or f is None)):
+            if status in ("pending", "excluded") or (status == "ok" and f is None):
                 status = "failed"
             self.counts[status] += 1
             nodes.setdefault(c, []).append((ca, status, m, f, err))
