@@ -603,7 +603,7 @@ class Capsules:
     FIELDS = {"state": np.int8, "pore": np.int64, "throat": np.int64, "down": np.int64, "radius": float,
               "elapsed": float, "stay": float, "t0": float, "tpass": float, "ext": float, "budget": float,
               "pa": float, "pb": float, "pc": float, "pd": float, "pk": float, "p_entry": float,
-              "q_ref": float, "refused": np.int64}
+              "q_ref": float, "refused": np.int64, "blocks": np.int8}
 
     def __init__(self, n=1024):
         self.n = 0
@@ -661,6 +661,8 @@ class Model:
         self.rule_capsules = {r: 0 for r in RULES}
         self.rule_throats = {r: np.zeros(pn.Nt, bool) for r in RULES}
         self.sign = 0.0   # map error band: -1, 0, +1 (more blocking)
+        self.queued = 0
+        self.queued_throats = np.zeros(pn.Nt, bool)
 
     # --- the map at throat entry
     def entry(self, abar, ca, beta_out, gs_zero):
@@ -874,17 +876,22 @@ class Model:
             if moving.size == 0 and routing.size == 0:
                 break
             if moving.size:
+                # progress in volume: the liquid volume that has passed the capsule's throat
+                # since it entered, at the throat's current flow (frozen within the step)
+                rate = np.abs(q_t[caps.throat[moving]])
                 el0 = caps.elapsed[moving]
-                el1 = np.minimum(el0 + caps.budget[moving], caps.stay[moving])
+                el1 = np.minimum(el0 + caps.budget[moving] * rate, caps.stay[moving])
                 tp = caps.tpass[moving]
                 ts = (caps.stay[moving] - tp) / 2
                 tpn = np.where(tp > 0, tp, 1.0)
                 u0, u1 = (el0 - ts) / tpn, (el1 - ts) / tpn
                 args_ = (caps.pa[moving], caps.pb[moving], caps.pc[moving], caps.pd[moving], caps.pk[moving])
-                dI = caps.ext[moving] * (profile_integral(u1, *args_) - profile_integral(u0, *args_))
+                # the passage lasts tp/rate at this flow: its extra resistance integral in time
+                dI = caps.ext[moving] / np.where(rate > 0, rate, 1.0) * (
+                    profile_integral(u1, *args_) - profile_integral(u0, *args_))
                 np.add.at(extra, caps.throat[moving], dI)
                 fin = el1 >= caps.stay[moving]
-                caps.budget[moving] = np.where(fin, caps.budget[moving] - (el1 - el0), 0.0)
+                caps.budget[moving] = np.where(fin, caps.budget[moving] - (el1 - el0) / np.where(rate > 0, rate, 1.0), 0.0)
                 caps.elapsed[moving] = el1
                 done = moving[fin]
                 caps.pore[done] = caps.down[done]
@@ -923,6 +930,30 @@ class Model:
         ca = a.viscosity * v / a.modulus if not gs_zero else np.full(v.shape, np.inf)
         abar = caps.radius[idx] / self.r_t[th]
         rule, m, f, outside = self.entry(abar, ca, self.beta_out[th], gs_zero)
+        # one blocking capsule in a conduit at a time (the map's single capsule): a capsule that
+        # would block (not a tracer, not smaller than the throat) whose throat holds one
+        # (passing or held), or that another capsule takes in this same round, waits in its
+        # pore and draws again at the next step
+        blocks = (rule != "free") & (rule != "tracer")
+        n = caps.n
+        st = caps.state[:n]
+        busy = np.zeros(pn.Nt, bool)
+        busy[caps.throat[:n][((st == IN_THROAT) | (st == HELD)) & (caps.blocks[:n] > 0)]] = True
+        ok = ~blocks
+        cand = np.flatnonzero(blocks & ~busy[th])
+        if cand.size:
+            _, fi = np.unique(th[cand], return_index=True)
+            ok[cand[fi]] = True
+        if not ok.all():
+            wait = idx[~ok]
+            caps.budget[wait] = 0.0
+            self.queued += int(wait.size)
+            self.queued_throats[th[~ok]] = True
+            idx, p, th, down, q = idx[ok], p[ok], th[ok], down[ok], q[ok]
+            rule, m, f, outside, blocks = rule[ok], m[ok], f[ok], outside[ok], blocks[ok]
+            if idx.size == 0:
+                return
+        caps.blocks[idx] = blocks
         for r in np.unique(rule):
             sel = rule == r
             self.rule_capsules[r] += int(sel.sum())
@@ -958,15 +989,15 @@ class Model:
             self.set_passage(g, th[go], q[go], m[go], f[go])
 
     def set_passage(self, i, th, q, m, f):
-        """Stay, passage time, extra-resistance integral and profile of capsules i entering th at q."""
+        """Capsules i entering throat th (at flow q; m, f from the map at that flow): the volume
+        of liquid that carries them through the conduit (stay, its volume V_c, or the passage's if
+        longer), the passage's volume T_hat pi Rs^3 (the passage time T_hat Rs/V at any flow),
+        the extra-resistance integral per unit flow (m - 1) R_map V_pass, the profile."""
         caps = self.caps
-        qq = np.maximum(q, 1e-300)
-        v = qq / (math.pi * self.rs[th] ** 2)
-        tpass = T_HAT * self.rs[th] / v
-        stay = np.maximum(self.v_conduit[th] / qq, tpass)
-        caps.tpass[i] = tpass
-        caps.stay[i] = stay
-        caps.ext[i] = np.maximum(m - 1.0, 0.0) * self.r_map[th] * tpass
+        vpass = T_HAT * math.pi * self.rs[th] ** 3
+        caps.tpass[i] = vpass
+        caps.stay[i] = np.maximum(self.v_conduit[th], vpass)
+        caps.ext[i] = np.maximum(m - 1.0, 0.0) * self.r_map[th] * vpass
         pa, pb, pc, pd, pk = profile_shape(m, f)
         caps.pa[i], caps.pb[i], caps.pc[i], caps.pd[i], caps.pk[i] = pa, pb, pc, pd, pk
 
@@ -994,6 +1025,7 @@ def summarize(model):
          "fraction_produced_end": last["produced"] / max(1, last["injected"]),
          "rules_capsules": dict(model.rule_capsules),
          "rules_throats": {k: int(v.sum()) for k, v in model.rule_throats.items()},
+         "queued_capsule_steps": model.queued, "queued_throats": int(model.queued_throats.sum()),
          "network_at_start": model.initial, "throats_clipped": model.clipped,
          "wall_s": model.wall_s, "solve_s": model.flow.solve_s}
     bt = [r["pv"] for r in hist if r["c_out_over_c_in"] >= 0.5]
@@ -1047,6 +1079,7 @@ def plain(s, args, band=None):
     tot = max(1, sum(rc[r] for r in RULES if r not in ("released", "beta_nearest")))
     lines.append("entries by rule (capsule entries / throats): " + ", ".join(
         f"{r} {rc[r]} ({rc[r] / tot:.3f}) / {rt[r]}" for r in RULES if rc[r] or r in ("map", "hold")))
+    lines.append(f"waits for an occupied throat (capsule-steps / throats): {s['queued_capsule_steps']} / {s['queued_throats']}")
     bandtxt = ""
     if band:
         bandtxt = f" (map error band {band[0]['k_over_k0_end_injection']:.4f}..{band[1]['k_over_k0_end_injection']:.4f})"
@@ -1359,7 +1392,7 @@ def main(argv=None):
     s.add_argument("--shape", type=int, nargs=3, default=[16, 8, 8])
     s.add_argument("--throat-radius", type=float, default=12e-6)
     s.add_argument("--low-throat-radius", type=float, default=7e-6)
-    s.add_argument("--capsules", type=int, default=4000)
+    s.add_argument("--capsules", type=int, default=1500)
     s.add_argument("--capsule-sigma", type=float, default=0.1)
     s.add_argument("--inject-pv", type=float, default=2.0)
     s.add_argument("--flush-pv", type=float, default=1.0)

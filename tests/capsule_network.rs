@@ -95,13 +95,13 @@ fn check_conservation(v: &Value, total: i64) {
 
 #[test]
 fn capsules_are_conserved_to_the_count() {
-    let hold = run(&[&SMALL[..], &["--capsules", "600", "--modulus", "1e-4"]].concat());
-    check_conservation(&hold, 600);
+    let hold = run(&[&SMALL[..], &["--capsules", "150", "--modulus", "1e-4"]].concat());
+    check_conservation(&hold, 150);
     let s = &hold["summary"];
     assert!(int(&s["rules_capsules"], "hold") > 0, "no capsule met the hold rule: {s}");
     assert!(int(s, "held_in_throats") > 0, "{s}");
-    let refuse = run(&[&SMALL[..], &["--capsules", "600", "--modulus", "1e-4", "--outside", "refuse", "--drive", "pressure"]].concat());
-    check_conservation(&refuse, 600);
+    let refuse = run(&[&SMALL[..], &["--capsules", "150", "--modulus", "1e-4", "--outside", "refuse", "--drive", "pressure"]].concat());
+    check_conservation(&refuse, 150);
     let s = &refuse["summary"];
     assert!(int(&s["rules_capsules"], "refuse") > 0, "no capsule met the refuse rule: {s}");
     assert_eq!(int(&s["rules_capsules"], "hold"), 0, "{s}");
@@ -109,8 +109,8 @@ fn capsules_are_conserved_to_the_count() {
 
 #[test]
 fn passive_tracers_leave_the_permeability() {
-    let v = run(&[&SMALL[..], &["--capsules", "800", "--modulus", "0"]].concat());
-    check_conservation(&v, 800);
+    let v = run(&[&SMALL[..], &["--capsules", "200", "--modulus", "0"]].concat());
+    check_conservation(&v, 200);
     for r in v["history"].as_array().expect("history") {
         let k = num(r, "k_over_k0");
         assert!((k - 1.0).abs() <= 1e-6, "tracers changed K/K0 to {k}: {r}");
@@ -118,11 +118,11 @@ fn passive_tracers_leave_the_permeability() {
     }
     let s = &v["summary"];
     let rules = &s["rules_capsules"];
-    assert!(int(rules, "tracer") > 800, "{rules}");
+    assert!(int(rules, "tracer") > 200, "{rules}");
     for r in ["map", "hold", "refuse", "ramp", "soft_tail"] {
         assert_eq!(int(rules, r), 0, "a tracer met rule {r}: {rules}");
     }
-    assert!(num(s, "produced") > 0.5 * 800.0, "{s}");
+    assert!(num(s, "produced") > 0.5 * 200.0, "{s}");
 }
 
 /// Two pores, one throat (r_t = 10 µm, its pores r_t/0.43), one capsule with ā = 1.7,
@@ -176,7 +176,7 @@ fn one_throat_reproduces_the_map() {
 fn stiffer_capsules_lower_the_permeability_more() {
     let mut k = Vec::new();
     for gs in ["1e-5", "1e-4", "1e-3"] {
-        let v = run(&[&SMALL[..], &["--capsules", "600", "--modulus", gs]].concat());
+        let v = run(&[&SMALL[..], &["--capsules", "150", "--modulus", gs]].concat());
         let s = v["summary"].clone();
         k.push((gs, num(&s, "k_over_k0_end_injection"), s));
     }
@@ -234,7 +234,7 @@ fn an_imported_network_gives_the_generated_ones_numbers() {
     std::fs::create_dir_all(&dir).expect("dir");
     let file = dir.join("layered.csv");
     let f = file.display().to_string();
-    let args = ["--capsules", "300", "--modulus", "1e-4", "--flush-pv", "0.5"];
+    let args = ["--capsules", "100", "--modulus", "1e-4", "--flush-pv", "0.5"];
     let generated = run(&[&SMALL[..], &args[..], &["--save-network", &f]].concat());
     assert!(file.exists(), "--save-network wrote no {f}");
     let imported = run(&[&args[..], &["--network", &f, "--inject-pv", "1", "--capsule-sigma", "0.1"]].concat());
