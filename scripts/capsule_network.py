@@ -727,12 +727,20 @@ class Model:
         t = 0.0
         hist = []
         step = 0
-        nsteps = int(math.ceil(t_end / dt - 1e-9))
+        v_inj = a.inject_pv * self.pore_volume
+        v_end = (a.inject_pv + a.flush_pv) * self.pore_volume
+        v_tot = 0.0
+        # at most 50x the steps of the constant rate: a constant-pressure run whose flow the
+        # capsules nearly stop ends there (summary "stopped")
+        max_steps = 50 * int(math.ceil(t_end / dt - 1e-9)) + 10
+        self.stopped = False
         # the throats' state at the start (single-phase flow), for the plain output
         self.initial = self.throat_census(q_t0 * dp0, conc)
         t_start = time.perf_counter()
-        while step < nsteps:
-            dt_s = min(dt, t_end - t)
+        while v_tot < v_end * (1 - 1e-12):
+            if step >= max_steps:
+                self.stopped = True
+                break
             held_mask = np.zeros(pn.Nt, bool)
             hc = caps.state[:caps.n] == HELD
             held_mask[caps.throat[:caps.n][hc]] = True
@@ -743,6 +751,9 @@ class Model:
             q_t = qu_t * scale
             dp_net = scale
             q_tot = qu * scale
+            dt_s = min(dt, (v_end - v_tot) / q_tot)
+            if v_end - v_tot - q_tot * dt_s < 1e-9 * v_end:
+                dt_s = (v_end - v_tot) / q_tot
             # release held capsules whose throat now carries their entry pressure
             dpt = np.abs(qu_t / g) * scale
             if hc.any():
@@ -754,7 +765,10 @@ class Model:
                 caps.state[hidx[rel]] = IN_THROAT
                 caps.elapsed[hidx[rel]] = 0.0
             # injection: the k-th capsule at injected volume (k - 1/2)/C
-            v_next = v_in + q_tot * max(0.0, min(dt_s, t_inject - t))
+            inj = max(0.0, min(q_tot * dt_s, v_inj - v_in))
+            if v_inj - v_in - inj < 1e-9 * v_inj:
+                inj = max(0.0, v_inj - v_in)
+            v_next = v_in + inj
             n_new = int(math.floor(conc * v_next + 0.5)) - int(math.floor(conc * v_in + 0.5))
             if a.capsules is not None:
                 n_new = min(n_new, a.capsules - injected)
@@ -773,7 +787,7 @@ class Model:
                                     if a.capsule_sigma > 0 else a.capsule_radius)
                 caps.refused[idx] = -1
                 # arrival within the step: uniform over the part of the step that injects
-                frac = max(0.0, min(dt_s, t_inject - t)) / dt_s
+                frac = inj / (q_tot * dt_s)
                 budget_new = dt_s * (1.0 - frac * self.rng.random(n_new))
                 injected += n_new
             v_in = v_next
@@ -792,7 +806,8 @@ class Model:
             waiting = int(np.sum((st == IN_PORE) & (caps.refused[:caps.n] >= 0)))
             transit = int(np.sum((st == IN_PORE) | (st == IN_THROAT))) - waiting
             assert injected == produced + held_t + waiting + transit == caps.n, "capsule count"
-            row = {"t": t, "pv": self.injected_volume(t, q_tot, hist) / self.pore_volume,
+            v_tot += q_tot * dt_s
+            row = {"t": t, "pv": v_tot / self.pore_volume,
                    "dp": dp_net, "q": q_tot, "k_over_k0": qu / q_unit0,
                    "injected": injected, "produced": produced, "held": held_t + waiting,
                    "held_in_throats": held_t, "held_in_pores": waiting, "in_transit": transit,
@@ -1012,7 +1027,7 @@ def summarize(model):
     last_inj = inj_end[-1] if inj_end else hist[0]
     last = hist[-1]
     s = {"pore_volume": model.pore_volume, "pv_time": model.pv_time, "dt": model.dt, "steps": len(hist),
-         "solves": model.flow.solves, "solver": model.flow.solver_name,
+         "solves": model.flow.solves, "solver": model.flow.solver_name, "stopped": model.stopped,
          "concentration": model.conc, "q0": model.q0, "dp0": model.dp0,
          "injected": last["injected"], "produced": last["produced"], "held": last["held"],
          "held_in_throats": last["held_in_throats"], "held_in_pores": last["held_in_pores"],
