@@ -945,15 +945,16 @@ class Model:
         ca = a.viscosity * v / a.modulus if not gs_zero else np.full(v.shape, np.inf)
         abar = caps.radius[idx] / self.r_t[th]
         rule, m, f, outside = self.entry(abar, ca, self.beta_out[th], gs_zero)
-        # one blocking capsule in a conduit at a time (the map's single capsule): a capsule that
-        # would block (not a tracer, not smaller than the throat) whose throat holds one
-        # (passing or held), or that another capsule takes in this same round, waits in its
-        # pore and draws again at the next step
+        # one blocking capsule in a constriction at a time (the map's single capsule): a capsule
+        # that would block (not a tracer, not smaller than the throat) whose throat holds one not
+        # yet past the constriction (or held), or that another capsule takes in this same round,
+        # waits in its pore and draws again at the next step
         blocks = (rule != "free") & (rule != "tracer")
         n = caps.n
         st = caps.state[:n]
         busy = np.zeros(pn.Nt, bool)
-        busy[caps.throat[:n][((st == IN_THROAT) | (st == HELD)) & (caps.blocks[:n] > 0)]] = True
+        ahead = caps.elapsed[:n] < (caps.stay[:n] + caps.tpass[:n]) / 2    # not yet past the constriction
+        busy[caps.throat[:n][(((st == IN_THROAT) & ahead) | (st == HELD)) & (caps.blocks[:n] > 0)]] = True
         ok = ~blocks
         cand = np.flatnonzero(blocks & ~busy[th])
         if cand.size:
@@ -1407,7 +1408,7 @@ def main(argv=None):
     s.add_argument("--shape", type=int, nargs=3, default=[16, 8, 8])
     s.add_argument("--throat-radius", type=float, default=12e-6)
     s.add_argument("--low-throat-radius", type=float, default=7e-6)
-    s.add_argument("--capsules", type=int, default=1500)
+    s.add_argument("--capsules", type=int, default=800)
     s.add_argument("--capsule-sigma", type=float, default=0.1)
     s.add_argument("--inject-pv", type=float, default=2.0)
     s.add_argument("--flush-pv", type=float, default=1.0)
