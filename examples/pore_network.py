@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
 """The mobility factor in a pore network (issue 14, item 5): how much capsules passing the
-throats of a pore network reduce its permeability, from capflow's mobility map.
+throats of a pore network reduce its permeability, from capflow's mobility map. A static bound
+(the quickest example); the model in time (injection, routing, trapping, flow diversion) is
+scripts/capsule_network.py (docs/porous_media.md).
 
     examples/pore_network.py [--map data/mobility_map.csv] [--shape 10 10 10]
                              [--modulus 1e-5 3e-5 1e-4 3e-4 1e-3] [--plot k.png] [--json]
