@@ -28,6 +28,7 @@ import csv  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
 import math  # noqa: E402
+import re  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 
@@ -1418,7 +1419,16 @@ def main(argv=None):
     q = sub.add_parser("query", help="the map at points read from stdin (a_bar alpha beta Ca_s per line)")
     q.add_argument("--map", default=DEFAULT_MAP)
     q.add_argument("--law", default="hooke")
-    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # a negative number in scientific notation ("-1e-6") is a value, not an option, for argparse
+    # too: "--key -1e-6" -> "--key=-1e-6", so that the range check names it
+    merged = []
+    for tok in argv:
+        if re.match(r"^-[0-9.]", tok) and merged and merged[-1].startswith("--") and "=" not in merged[-1]:
+            merged[-1] = f"{merged[-1]}={tok}"
+        else:
+            merged.append(tok)
+    args = ap.parse_args(merged)
     if args.command is None:
         ap.error("a command is required; allowed: run, study, query")
     try:
