@@ -138,7 +138,7 @@ fn one_throat_reproduces_the_map() {
         let q_s = format!("{q:e}");
         let v = run(&[
             "--shape", "2", "1", "1", "--throat-radius", "10e-6", "--throat-sigma", "0", "--capsule-radius", "17e-6",
-            "--preinflation", "0.05", "--law", law, "--modulus", &gs_s, "--rate", &q_s, "--capsules", "1",
+            "--preinflation", "0.05", "--law", law, "--modulus", gs_s.as_str(), "--rate", q_s.as_str(), "--capsules", "1",
             "--inject-pv", "1", "--flush-pv", "2", "--dt-pv", "0.002",
         ]);
         let th = &v["throats"][0];
@@ -214,7 +214,7 @@ fn python_map_equals_capflow_mobility() {
         assert_eq!(answers.len(), queries.len());
         for ((a, al, c), py) in queries.iter().zip(&answers) {
             let (a_s, al_s, c_s) = (format!("{a:e}"), format!("{al:e}"), format!("{c:e}"));
-            let o = capflow(1, &["mobility", "--scene", "capillary", "--law", law, "--radius-ratio", &a_s, "--preinflation", &al_s, "--beta", "0.43", "--ca-s", &c_s, "--json"]);
+            let o = capflow(1, &["mobility", "--scene", "capillary", "--law", law, "--radius-ratio", a_s.as_str(), "--preinflation", al_s.as_str(), "--beta", "0.43", "--ca-s", c_s.as_str(), "--json"]);
             assert!(o.status.success(), "capflow mobility {a_s} {al_s} {c_s}: {}", String::from_utf8_lossy(&o.stderr));
             let rs: Value = serde_json::from_slice(&o.stdout).expect("JSON");
             for k in ["f", "f_error", "dp_mean_passage_ratio"] {
@@ -235,9 +235,9 @@ fn an_imported_network_gives_the_generated_ones_numbers() {
     let file = dir.join("layered.csv");
     let f = file.display().to_string();
     let args = ["--capsules", "100", "--modulus", "1e-4", "--flush-pv", "0.5"];
-    let generated = run(&[&SMALL[..], &args[..], &["--save-network", &f]].concat());
+    let generated = run(&[&SMALL[..], &args[..], &["--save-network", f.as_str()]].concat());
     assert!(file.exists(), "--save-network wrote no {f}");
-    let imported = run(&[&args[..], &["--network", &f, "--inject-pv", "1", "--capsule-sigma", "0.1"]].concat());
+    let imported = run(&[&args[..], &["--network", f.as_str(), "--inject-pv", "1", "--capsule-sigma", "0.1"]].concat());
     let (a, b) = (&generated["summary"], &imported["summary"]);
     for k in ["k_over_k0_end_injection", "k_over_k0_end", "pore_volume", "flow_low_initial"] {
         assert!((num(a, k) - num(b, k)).abs() <= 1e-9 * num(a, k).abs(), "{k}: generated {} imported {}", num(a, k), num(b, k));
@@ -261,9 +261,10 @@ fn bad_input_exits_2_naming_the_key() {
     let m = map.display().to_string();
     let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
         (vec!["run", "--capsule-radius", "-1e-6"], vec!["--capsule-radius -1e-06", "allowed > 0"]),
+        (vec!["run", "--shape", "2", "-1", "1"], vec!["--shape 2 -1 1", "allowed at least 2"]),
         (vec!["run", "--throat-radius", "-2e-6"], vec!["--throat-radius -2e-06", "allowed > 0"]),
         (vec!["run", "--law", "rubber"], vec!["--law rubber", "allowed hooke, skalak"]),
-        (vec!["run", "--map", &m], vec!["missing column(s) f", "required:"]),
+        (vec!["run", "--map", m.as_str()], vec!["missing column(s) f", "required:"]),
         (vec!["run", "--preinflation", "0.5"], vec!["--preinflation 0.5", "allowed [0.025, 0.1]"]),
         (vec!["run", "--network", "/nonexistent/net.csv"], vec!["--network /nonexistent/net.csv", "no such file"]),
         (vec!["run", "--routing", "random"], vec!["--routing", "random", "choose from"]),
