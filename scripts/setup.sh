@@ -6,7 +6,7 @@
 #   scripts/setup.sh --test   also what the test suite needs: ParaView with pvpython and an X server
 #                             for off-screen rendering (xvfb, xauth, the Mesa DRI driver), SLURM
 #                             with munge, and the project's Python venv .venv (numpy, matplotlib,
-#                             scipy, openpnm) made from Debian's /usr/bin/python3
+#                             scipy, openpnm, pyamg) made from Debian's /usr/bin/python3
 #
 # Idempotent: packages already installed are not touched, a working .venv is kept, so a second
 # call takes about a second. Runs as root, or through sudo otherwise.
@@ -50,12 +50,12 @@ if [ "$want_test" -eq 1 ]; then
   # Debian's interpreter, not whatever python3 is first on PATH (pyenv, conda): the same Python
   # that pvpython embeds, and one whose venv pip installs from PyPI.
   sys_python=/usr/bin/python3
-  venv_mods="numpy, matplotlib, scipy, openpnm"
+  venv_mods="numpy, matplotlib, scipy, openpnm, pyamg"
   if ! .venv/bin/python -c "import $venv_mods" >/dev/null 2>&1; then
     echo "setup: making the project venv .venv ($venv_mods)"
     [ -x .venv/bin/python ] || "$sys_python" -m venv .venv
     .venv/bin/python -m pip install -q --upgrade pip
-    .venv/bin/python -m pip install -q numpy matplotlib scipy openpnm
+    .venv/bin/python -m pip install -q numpy matplotlib scipy openpnm pyamg
     .venv/bin/python -c "import $venv_mods"
   fi
 fi

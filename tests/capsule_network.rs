@@ -246,7 +246,7 @@ fn an_imported_network_gives_the_generated_ones_numbers() {
         assert_eq!(int(a, k), int(b, k), "{k}");
     }
     // the plain output names the fractions outside the map
-    let o = module(&["run", "--network", &f, "--capsules", "50", "--flush-pv", "0.2", "--inject-pv", "0.2"], None);
+    let o = module(&["run", "--network", f.as_str(), "--capsules", "50", "--flush-pv", "0.2", "--inject-pv", "0.2"], None);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(text.contains("throats outside the map") && text.contains("entries by rule") && text.contains("held fraction"), "{text}");
