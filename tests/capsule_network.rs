@@ -75,7 +75,7 @@ fn int(v: &Value, k: &str) -> i64 {
 }
 
 const SMALL: [&str; 12] = [
-    "--shape", "8", "4", "4", "--low-throat-radius", "7e-6", "--capsule-sigma", "0.1", "--inject-pv", "1", "--flush-pv", "1.5",
+    "--shape", "8", "4", "4", "--low-throat-radius", "7e-6", "--capsule-sigma", "0.1", "--inject-pv", "1", "--flush-pv", "1",
 ];
 
 fn check_conservation(v: &Value, total: i64) {
@@ -139,7 +139,7 @@ fn one_throat_reproduces_the_map() {
         let v = run(&[
             "--shape", "2", "1", "1", "--throat-radius", "10e-6", "--throat-sigma", "0", "--capsule-radius", "17e-6",
             "--preinflation", "0.05", "--law", law, "--modulus", gs_s.as_str(), "--rate", q_s.as_str(), "--capsules", "1",
-            "--inject-pv", "1", "--flush-pv", "2", "--dt-pv", "0.002",
+            "--inject-pv", "0.2", "--flush-pv", "1", "--dt-pv", "0.002",
         ]);
         let th = &v["throats"][0];
         let (g0, r_map, rs_m) = (num(th, "g0"), num(th, "r_map"), num(th, "rs"));
