@@ -427,7 +427,10 @@ def load_network(path, axis):
             for k in list(d):
                 if k.startswith("throat.conns") or k.startswith("pore.coords"):
                     d[k] = np.atleast_2d(d[k])
+            low = d.pop("pore.low", None)
             pn = op.io.network_from_porespy(d)
+            if low is not None and np.size(low) == pn.Np:
+                pn["pore.low"] = np.asarray(low, bool).ravel()
         elif os.path.exists(path + "_node1.dat"):
             pn = op.io.network_from_statoil(path=os.path.dirname(path) or ".", prefix=os.path.basename(path))
         else:
@@ -473,6 +476,14 @@ def save_network(pn, path):
     for k in ("pore.diameter", "throat.diameter", "pore.low"):
         net[k] = keep[k]
     net["pore.xmin"], net["pore.xmax"] = keep["pore.inlet"], keep["pore.outlet"]
+    if path.endswith(".mat"):
+        # the layout of a PoreSpy extraction (keys with "." written as "__"), read back by --network
+        from scipy.io import savemat
+        savemat(path, {"pore__coords": keep["pore.coords"], "throat__conns": keep["throat.conns"],
+                       "pore__inscribed_diameter": keep["pore.diameter"],
+                       "throat__inscribed_diameter": keep["throat.diameter"],
+                       "pore__low": keep["pore.low"].astype(np.uint8)})
+        return
     base = path[:-4] if path.endswith(".csv") else path
     op.io.network_to_csv(network=net, filename=base)
 
@@ -1178,7 +1189,7 @@ def add_run_options(ap):
     g = ap.add_argument_group("network")
     g.add_argument("--network", help="a network to import (openpnm.io): FILE.csv, FILE.mat or a Statoil PREFIX")
     g.add_argument("--axis", default="x", choices=["x", "y", "z"], help="flow axis of an imported network (x)")
-    g.add_argument("--save-network", metavar="FILE.csv", help="write the generated network (openpnm.io CSV) and go on")
+    g.add_argument("--save-network", metavar="FILE", help="write the generated network (FILE.csv: openpnm.io CSV; FILE.mat: PoreSpy layout) and go on")
     g.add_argument("--shape", type=int, nargs=3, default=[12, 6, 6], metavar="N", help="pores per axis, flow along x (12 6 6)")
     g.add_argument("--spacing", type=float, default=100e-6, help="pore spacing [m] (100e-6)")
     g.add_argument("--throat-radius", type=float, default=12e-6, help="median throat radius, high layer [m] (12e-6)")

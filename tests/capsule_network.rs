@@ -4,7 +4,7 @@
 //! of one throat reproduces the map's f and passage mean (against `capflow mobility --json`);
 //! stiffer capsules lower the permeability more; the Python interpolation equals
 //! `capflow mobility --json` at 50 random points to 1e-12; a network written and imported
-//! through openpnm.io gives the generated network's numbers; bad input exits 2 naming the key,
+//! through openpnm.io (CSV, and a .mat in PoreSpy's layout) gives the generated network's numbers; bad input exits 2 naming the key,
 //! the value and what is allowed. Needs the project's `.venv` (scripts/setup.sh --test).
 
 mod common;
@@ -244,6 +244,19 @@ fn an_imported_network_gives_the_generated_ones_numbers() {
     }
     for k in ["produced", "held", "in_transit"] {
         assert_eq!(int(a, k), int(b, k), "{k}");
+    }
+    // the same through a .mat in the layout of a PoreSpy extraction (openpnm.io.network_from_porespy;
+    // inlet and outlet found from the coordinates)
+    let mat = dir.join("layered.mat");
+    let m = mat.display().to_string();
+    let generated = run(&[&SMALL[..], &args[..], &["--save-network", m.as_str()]].concat());
+    let imported = run(&[&args[..], &["--network", m.as_str(), "--inject-pv", "1", "--capsule-sigma", "0.1"]].concat());
+    let (a, b) = (&generated["summary"], &imported["summary"]);
+    for k in ["k_over_k0_end_injection", "k_over_k0_end", "pore_volume", "flow_low_initial"] {
+        assert!((num(a, k) - num(b, k)).abs() <= 1e-9 * num(a, k).abs(), ".mat {k}: generated {} imported {}", num(a, k), num(b, k));
+    }
+    for k in ["produced", "held", "in_transit"] {
+        assert_eq!(int(a, k), int(b, k), ".mat {k}");
     }
     // the plain output names the fractions outside the map
     let o = module(&["run", "--network", f.as_str(), "--capsules", "50", "--flush-pv", "0.2", "--inject-pv", "0.2"], None);
