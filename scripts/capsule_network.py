@@ -438,7 +438,9 @@ def load_network(path, axis):
     except UserError:
         raise
     except Exception as e:  # a malformed file: OpenPNM's own exception types vary
-        raise UserError(f"--network {path}: cannot import it ({type(e).__name__}: {e})")
+        raise UserError(f"--network {path}: cannot import it ({type(e).__name__}: {e}); required: pore.coords, "
+                        "throat.conns and pore and throat diameters (.csv as op.io.network_to_csv writes it, .mat in "
+                        "PoreSpy's layout, or a Statoil prefix)")
     for prop, alts in (("pore.diameter", ("pore.inscribed_diameter", "pore.equivalent_diameter")),
                        ("throat.diameter", ("throat.inscribed_diameter", "throat.equivalent_diameter"))):
         if prop not in pn:
