@@ -81,8 +81,9 @@ fn constricted_capillary_semi_implicit_at_large_dt() {
 
 /// A stiff Skalak capsule (Ca_s = 0.05) on the coarse capillary rebounds against the diverging
 /// wall past the throat in a film far thinner than the radial element (26 µm there): without
-/// the wall repulsion (`capsule.wall_contact = 0`) a rim point is pushed through the wall
-/// (exit 3, t ≈ 0.79 s); with the case's `capsule.wall_contact = 0.5` the film stays open, the
+/// the wall repulsion (`capsule.wall_contact = 0`) a rim point is pushed through the wall, which
+/// fails that step (exit 3, `failure_kind = "left_fluid"`, t ≈ 0.79 s; no state through the wall
+/// is written); with the case's `capsule.wall_contact = 0.5` the film stays open and thicker, the
 /// run reaches t_end and the volume is kept.
 #[test]
 fn wall_contact_keeps_the_film_open() {
@@ -97,7 +98,7 @@ fn wall_contact_keeps_the_film_open() {
     assert_eq!(r.status.code(), Some(3), "without the repulsion the film should close: {err}");
     assert!(err.contains("left the fluid domain"), "{err}");
     let off = summary(&out);
-    assert!(num(&off, "h_min") < 0.0);
+    assert_eq!(off["failure_kind"], "left_fluid", "{}", off["failure"]);
 
     let mut extra = base.to_vec();
     extra.extend_from_slice(&["--set", "capsule.wall_contact=0.5"]);
@@ -108,6 +109,7 @@ fn wall_contact_keeps_the_film_open() {
     // the film stays open: above δ/50 (the cap of the repulsion) of the smallest range
     // 0.5 · R0 / n_y = 10.75 µm
     let h = num(&on, "h_min");
+    assert!(num(&off, "h_min") < h, "film without the repulsion {} against {h} with it", off["h_min"]);
     eprintln!("h_min with the repulsion: {h:.3e} m");
     assert!(h > 10.75e-6 / 50.0, "film {h} m");
     assert!(num(&on, "volume_change_max").abs() < 1e-3);

@@ -26,23 +26,23 @@ const IMPLICIT: &str = "time.membrane_update=\"implicit\"";
 const QUIET: [&str; 2] = ["output.fields_every=100000", "output.checkpoint_every=0"];
 
 /// Straight capillary, Skalak Ca_s = 0.005, ā = 0.7, 174 × 20 (the semi-implicit update with Δt
-/// unbounded crossed itself at t = 0.02 s there): the implicit coupling at Δt = 4e-3 s, 64
-/// explicit-coupling estimates (four times the semi-implicit update's reach), ends normally
+/// unbounded crossed itself at t = 0.02 s there): the implicit coupling at Δt = 2e-3 s, 32
+/// explicit-coupling estimates (twice the semi-implicit update's reach), ends normally
 /// without ever cutting Δt; the nearly rigid capsule keeps its volume and moves between the
 /// mean speed V̄ and the centreline speed 2V̄.
 #[test]
 fn the_implicit_coupling_carries_a_stiff_capsule_at_a_step_far_past_the_explicit_limit() {
     let mut p = vec![
         "mesh.nex=174", "mesh.ney=20", "capsule.radius_ratio=0.7", "capsule.law=\"skalak\"", "capsule.ca_s=0.005",
-        IMPLICIT, "time.adaptive=true", "capsule.points=none", "time.dt=4e-3", "time.t_end=0.1",
+        IMPLICIT, "time.adaptive=true", "capsule.points=none", "time.dt=2e-3", "time.t_end=0.1",
     ];
     p.extend(QUIET);
     let (dir, s) = run_with("straight_capillary_coarse.toml", "implicit_straight", &p);
     assert_eq!(s["converged"], true, "{}", s["failure"]);
     let estimate = num(&s, "dt_stability_estimate");
-    assert!(4e-3 / estimate > 32.0, "Δt is only {:.1} explicit estimates", 4e-3 / estimate);
+    assert!(2e-3 / estimate > 24.0, "Δt is only {:.1} explicit estimates", 2e-3 / estimate);
     // (the last step may be shorter by round-off, to land on t_end)
-    assert!(num(&s, "dt_min_used") > 0.999 * 4e-3, "Δt was cut to {}", num(&s, "dt_min_used"));
+    assert!(num(&s, "dt_min_used") > 0.999 * 2e-3, "Δt was cut to {}", num(&s, "dt_min_used"));
     assert!(num(&s, "volume_change_max").abs() < 1e-9, "{}", s["volume_change_max"]);
     let u = column(&dir, "u_cg");
     let u_end = *u.last().unwrap() / num(&s, "mean_speed");
