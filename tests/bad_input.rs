@@ -358,3 +358,20 @@ fn a_diverged_fluid_solve_is_written_as_its_kind() {
     assert_eq!(s["converged"], false);
     assert_eq!(s["failure_kind"], "newton_diverged", "{}", s["failure"]);
 }
+
+/// An adaptive run whose every step moves a membrane point farther than
+/// `numerics.reject_displacement` allows (here 1e-9 element sizes) halves Δt down to its floor
+/// and then ends with exit 3 and `failure_kind = "jump"`, after the retries the kind allows.
+#[test]
+fn a_jump_at_the_smallest_step_is_written_as_its_kind() {
+    let out = out_dir("jump_kind");
+    let o = out.display().to_string();
+    let args = ["run", &case("constricted_channel_coarse.toml"), "--out", &o, "--set", "time.adaptive=true", "--set", "numerics.reject_displacement=1e-9", "--set", "time.t_end=0.01"];
+    let r = capflow(1, &args);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(3), "{err}");
+    assert!(err.contains("retrying with"), "no retry before the failure: {err}");
+    let s = summary(&out);
+    assert_eq!(s["failure_kind"], "jump", "{}", s["failure"]);
+    assert_eq!(num(&s, "steps"), 0.0);
+}
