@@ -175,3 +175,16 @@ fn an_implicit_solve_that_cannot_converge_is_a_coupling_failure() {
     assert_eq!(s["converged"], false);
     assert_eq!(s["failure_kind"], "coupling_diverged", "{}", s["failure"]);
 }
+
+/// The implicit coupling on 2 ranks (the membrane's Newton–Krylov solve replicated on each,
+/// its products collective) gives the serial run's series: ΔP/ΔPc, the centroid and the length
+/// of the capsule to 1e-10, with BDF2.
+#[test]
+fn the_implicit_coupling_on_two_ranks_equals_the_serial_run() {
+    let extra = sets(&[IMPLICIT, "time.scheme=\"bdf2\"", "time.t_end=0.03", QUIET[0], QUIET[1]]);
+    let refs: Vec<&str> = extra.iter().map(String::as_str).collect();
+    let (serial, _) = run_case("constricted_channel_coarse.toml", 1, "implicit_ranks_1", &refs);
+    let (parallel, s) = run_case("constricted_channel_coarse.toml", 2, "implicit_ranks_2", &refs);
+    assert_eq!(s["converged"], true, "{}", s["failure"]);
+    assert_columns_equal(&serial, &parallel, &[("dp_over_dpc", 1.0), ("x_cg", 0.0), ("l_x", 0.0)], 1e-10);
+}
