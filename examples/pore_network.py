@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The mobility factor in a pore network (issue 14, item 5): how much capsules passing the
+"""The mobility factor in a pore network: how much capsules passing the
 throats of a pore network reduce its permeability, from capflow's mobility map. A static bound
 (the quickest example); the model in time (injection, routing, trapping, flow diversion) is
 scripts/capsule_network.py (docs/porous_media.md).

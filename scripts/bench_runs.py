@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Whole-run costs of the thesis-mesh cases in back-solve units (issue 12's target).
+"""Whole-run costs of the thesis-mesh cases in back-solve units.
 
 Runs the thesis-mesh constricted channel (27x243) and capillary (29x261) with error-controlled
 time steps (time.tolerance = 1e-3, semi-implicit membrane update), reads each run's

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """The thesis's statements about the mobility map checked one by one against the sweeps of
-Tables 5.1 and 5.3 (issue 14; docs/mobility.md, "The thesis's statements").
+Tables 5.1 and 5.3 (docs/mobility.md, "The thesis's statements").
 
     scripts/mobility_checks.py [--root DIR] [--plots DIR] > checks.md
 

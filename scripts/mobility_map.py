@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Build data/mobility_map.csv, the mobility map f(scene, law, ā, α, β, Ca_s), from the sweeps
-of Tables 5.1 and 5.3 and their error-bar subsets (issue 14; docs/mobility.md).
+of Tables 5.1 and 5.3 and their error-bar subsets (docs/mobility.md).
 
     scripts/mobility_map.py [--root DIR] [--out data/mobility_map.csv]
 
@@ -108,7 +108,7 @@ def series_ratios(row, sweep_dir):
 
 
 def confirmed_seal(row, ratios):
-    """capflow's sealed-throat diagnosis, checked as capflow ≥ session 6 makes it: ΔP/ΔPc rose
+    """capflow's sealed-throat diagnosis, checked as capflow makes it: ΔP/ΔPc rose
     smoothly (at most 5% a step) over the last 20 steps of `ratios` (the run's (t, ΔP/ΔPc)) and
     the film was not negative."""
     tail = [r for _, r in ratios][-20:]

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Plots of a capflow sweep directory (issue 13), as PNGs in DIR/plots (or --out):
+"""Plots of a capflow sweep directory, as PNGs in DIR/plots (or --out):
 
 - f_vs_ca_s.png: the mobility factor f = dPc/dPmax against Ca_s, one curve per family
   (the other axes fixed; figs. 5.20, 5.47);

@@ -1,5 +1,4 @@
-//! `capflow bench`: the cost breakdown of the single-phase constricted channel (issue 2,
-//! item 6): dofs, nonzeros, time to assemble, to factor, to solve once, and the median wall
+//! `capflow bench`: the cost breakdown of the single-phase constricted channel: dofs, nonzeros, time to assemble, to factor, to solve once, and the median wall
 //! time per transient step with and without reuse of the Jacobian and its factorisation.
 
 use crate::case::{self, Case};
@@ -182,7 +181,7 @@ pub fn markdown(results: &[Value]) -> String {
     s
 }
 
-/// A realistic semi-implicit membrane system (issue 12, item 3): the thesis's capsule
+/// A realistic semi-implicit membrane system: the thesis's capsule
 /// (a = 0.35 mm, α = 0.1, Skalak, Gs = 1.67e-5 N/m, h = 10 µm) stretched to 1.3 × 0.8 of its
 /// circle, open and axisymmetric (channel/capillary) or closed and planar (shear box), with
 /// bending (reach 2) or without (reach 1); the right-hand side is −Δt M [G(X*) − G(X_k)] with

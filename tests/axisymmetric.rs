@@ -1,4 +1,4 @@
-//! The axisymmetric capsule (issue 4): Laplace jump of a prestressed sphere, the tracer in
+//! The axisymmetric capsule: Laplace jump of a prestressed sphere, the tracer in
 //! the constricted capillary, the straight capillary with the three laws, and the coarse
 //! constricted capillary, serial against 2 ranks.
 

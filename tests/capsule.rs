@@ -1,4 +1,4 @@
-//! The capsule in planar flow (issue 3): Laplace jump of a static prestressed capsule, the
+//! The capsule in planar flow: Laplace jump of a static prestressed capsule, the
 //! passive tracer, the constricted channel and shear flow at coarse resolution, serial
 //! against 2 ranks.
 

@@ -1,4 +1,4 @@
-//! The path past MUMPS (issue 12, item 7): a Schur-complement fieldsplit with BoomerAMG on
+//! The path past MUMPS: a Schur-complement fieldsplit with BoomerAMG on
 //! the velocity block, chosen from the options database alone, gives the MUMPS ΔPc.
 
 mod common;

@@ -1,4 +1,4 @@
-//! The fluid foundation (issue 2): exact solutions, the constricted channel and capillary
+//! The fluid foundation: exact solutions, the constricted channel and capillary
 //! against lubrication theory and under refinement, serial against 2 ranks, reuse.
 
 mod common;

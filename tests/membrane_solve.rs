@@ -1,5 +1,5 @@
 //! The banded membrane solve (`membrane::banded`) against the PETSc LU (MUMPS) solve of the
-//! same semi-implicit system (issue 12, item 3). One test: MPI/PETSc initialise once per
+//! same semi-implicit system. One test: MPI/PETSc initialise once per
 //! process.
 
 use capflow::bench::MembraneSystem;

@@ -1,4 +1,4 @@
-//! `examples/pore_network.py` (issue 14, item 5): the permeability reduction K/K0 of a small
+//! `examples/pore_network.py`: the permeability reduction K/K0 of a small
 //! pore network (4 x 4 x 4, OpenPNM) by capsules, from a mobility map, keeps the model's
 //! limits: very soft capsules (every throat's Ca_s at least 1e6 x the map's largest) leave
 //! K/K0 = 1 within 1e-6; K/K0 falls strictly as the surface modulus Gs rises through the mapped
@@ -128,7 +128,7 @@ fn shipped_map() -> PathBuf {
     let path = root().join("data").join("mobility_map.csv");
     assert!(
         path.exists(),
-        "{} is missing: it is built from the parameter sweeps by scripts/mobility_map.py (issue 14)",
+        "{} is missing: it is built from the parameter sweeps by scripts/mobility_map.py",
         path.display()
     );
     path

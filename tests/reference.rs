@@ -357,3 +357,40 @@ fn every_subcommand_and_flag_is_documented() {
     assert_same("subcommands (### `capflow ...` sections)", &commands, &subsections("Command line"));
     assert_same("command-line flags", &flags, &rows("Command line").keys().cloned().collect());
 }
+
+/// Every line of every file a list of `dirs` holds recursively (text files only).
+fn text_lines(dirs: &[&str]) -> Vec<(String, usize, String)> {
+    let mut out = Vec::new();
+    let mut stack: Vec<std::path::PathBuf> = dirs.iter().map(|d| root().join(d)).collect();
+    while let Some(p) = stack.pop() {
+        if p.is_dir() {
+            stack.extend(std::fs::read_dir(&p).unwrap().map(|e| e.unwrap().path()));
+        } else if let Ok(text) = std::fs::read_to_string(&p) {
+            for (k, line) in text.lines().enumerate() {
+                out.push((p.display().to_string(), k + 1, line.to_string()));
+            }
+        }
+    }
+    out
+}
+
+/// The project's text speaks of the software as it is: no "session N" or "issue N" in the
+/// README, the manual, the code, the scripts, the sweep and case files, the examples or the
+/// tests (history goes into CHANGELOG.md by date).
+#[test]
+fn no_text_speaks_of_sessions_or_issue_numbers() {
+    let words = [["ses", "sion"].concat(), ["iss", "ue"].concat()];
+    let mut found = Vec::new();
+    for (file, k, line) in text_lines(&["README.md", "docs", "src", "scripts", "sweeps", "cases", "tests", "examples"]) {
+        let lower = line.to_lowercase();
+        for w in &words {
+            for (at, _) in lower.match_indices(w.as_str()) {
+                let rest = lower[at + w.len()..].trim_start_matches(['s', '-', ' ', '#']);
+                if rest.starts_with(|c: char| c.is_ascii_digit()) {
+                    found.push(format!("{file}:{k}: {line}"));
+                }
+            }
+        }
+    }
+    assert!(found.is_empty(), "{} lines:\n{}", found.len(), found.join("\n"));
+}

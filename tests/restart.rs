@@ -1,4 +1,4 @@
-//! Checkpoint and restart (issue 5): a run killed with SIGKILL mid-way and restarted from its
+//! Checkpoint and restart: a run killed with SIGKILL mid-way and restarted from its
 //! last checkpoint ends with the same series.csv and summary.json as the uninterrupted run
 //! (relative 1e-12), serially and on 2 ranks; a restart on another rank count also works.
 //! Serial runs are bitwise reproducible; 2-rank runs only to round-off (MUMPS schedules its

@@ -1,5 +1,5 @@
 //! Stiff capsules (Ca_s = 0.005, the stiffest point of Tables 5.1 and 5.3) end normally in the
-//! scenes without a throat (issue 12, item 6); the constricted scenes' stiff points are the
+//! scenes without a throat; the constricted scenes' stiff points are the
 //! sweeps of docs/mobility.md.
 mod common;
 use common::*;

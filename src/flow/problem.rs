@@ -30,7 +30,7 @@ pub struct ElementData {
     pub edges: Vec<(EdgeGeometry, Option<Vec<[f64; 2]>>)>,
 }
 
-/// When to assemble the Jacobian again (issue 2, item 6).
+/// When to assemble the Jacobian again.
 #[derive(Debug, Clone)]
 pub struct JacobianPolicy {
     /// Keep the assembled matrix (and so its factorisation) while it still works.

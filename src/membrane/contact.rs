@@ -30,8 +30,7 @@
 //! of the adjacent segment lengths. Its point forces are G_c = ∂W_c/∂X, the sign convention
 //! of the elastic and bending terms (the fluid receives −G): since ∂d/∂X is the wall normal
 //! into the fluid n and ∂Φ/∂d = −p, G_c ≈ −p A_k n, so the fluid and the membrane with it are
-//! pushed away from the wall. (Until session 5 capflow added +p A n, a force on the fluid
-//! pointing into the wall.) The derivatives, including those of A_k, of δ(x) and of the
+//! pushed away from the wall. The derivatives, including those of A_k, of δ(x) and of the
 //! wall's slope, are exact: each point's term is evaluated on [`Dual`] numbers over its
 //! three-point stencil. The semi-implicit update treats the repulsion implicitly through the
 //! same stiffness as the elastic forces.

@@ -1,4 +1,4 @@
-//! Manufactured solutions with inertia on the curved constricted mesh (issue 2, SPEC §6).
+//! Manufactured solutions with inertia on the curved constricted mesh (SPEC §6).
 //!
 //! The exact fields are divergence-free by construction (a stream function), symmetric about
 //! y = 0 (v = 0 and zero shear stress there, as the symmetry condition needs), and the body
