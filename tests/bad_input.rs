@@ -349,13 +349,8 @@ fn end_after_passage_stops_once_the_rear_has_passed_three_quarters() {
 /// tolerance below round-off) ends the run with exit 3 and `failure_kind = "newton_diverged"`.
 #[test]
 fn a_diverged_fluid_solve_is_written_as_its_kind() {
-    let out = out_dir("newton_diverged");
-    let o = out.display().to_string();
-    let args = ["run", &case("constricted_channel_coarse.toml"), "--out", &o, "--set", "time.t_end=0.005", "--", "-snes_max_it", "1", "-snes_atol", "1e-300", "-snes_rtol", "1e-300", "-snes_stol", "1e-300"];
-    let r = capflow(1, &args);
-    assert_eq!(r.status.code(), Some(3), "{}", String::from_utf8_lossy(&r.stderr));
-    let s = summary(&out);
-    assert_eq!(s["converged"], false);
+    let args = ["--set", "time.t_end=0.005", "--", "-snes_max_it", "1", "-snes_atol", "1e-300", "-snes_rtol", "1e-300", "-snes_stol", "1e-300"];
+    let (s, _) = run_failing("constricted_channel_coarse.toml", "newton_diverged", &args);
     assert_eq!(s["failure_kind"], "newton_diverged", "{}", s["failure"]);
 }
 
@@ -364,14 +359,9 @@ fn a_diverged_fluid_solve_is_written_as_its_kind() {
 /// and then ends with exit 3 and `failure_kind = "jump"`, after the retries the kind allows.
 #[test]
 fn a_jump_at_the_smallest_step_is_written_as_its_kind() {
-    let out = out_dir("jump_kind");
-    let o = out.display().to_string();
-    let args = ["run", &case("constricted_channel_coarse.toml"), "--out", &o, "--set", "time.adaptive=true", "--set", "numerics.reject_displacement=1e-9", "--set", "time.t_end=0.01"];
-    let r = capflow(1, &args);
-    let err = String::from_utf8_lossy(&r.stderr);
-    assert_eq!(r.status.code(), Some(3), "{err}");
+    let args = ["--set", "time.adaptive=true", "--set", "numerics.reject_displacement=1e-9", "--set", "time.t_end=0.01"];
+    let (s, err) = run_failing("constricted_channel_coarse.toml", "jump_kind", &args);
     assert!(err.contains("retrying with"), "no retry before the failure: {err}");
-    let s = summary(&out);
     assert_eq!(s["failure_kind"], "jump", "{}", s["failure"]);
     assert_eq!(num(&s, "steps"), 0.0);
 }

@@ -9,21 +9,15 @@
 
 mod common;
 
-use common::{capflow, root, session_command, Guarded};
+use common::{capflow, root, session_command, venv_python, Guarded};
 use serde_json::Value;
 use std::io::Write;
-use std::path::PathBuf;
 use std::process::{Output, Stdio};
 
-fn python() -> PathBuf {
-    let py = root().join(".venv").join("bin").join("python");
-    assert!(py.exists(), "{} not found: run scripts/setup.sh --test (numpy, scipy, matplotlib, openpnm)", py.display());
-    py
-}
 
 /// Run the module with `args` (and `stdin`); the output, whatever the exit status.
 fn module(args: &[&str], stdin: Option<&str>) -> Output {
-    let mut cmd = session_command(python());
+    let mut cmd = session_command(venv_python());
     cmd.arg(root().join("scripts").join("capsule_network.py"))
         .args(args)
         .env("MPLBACKEND", "Agg")
@@ -42,7 +36,7 @@ fn module(args: &[&str], stdin: Option<&str>) -> Output {
             let mut sh = session_command("sh");
             sh.arg("-c")
                 .arg("exec \"$0\" \"$@\" < \"$QUERIES\"")
-                .arg(python())
+                .arg(venv_python())
                 .arg(root().join("scripts").join("capsule_network.py"))
                 .args(args)
                 .env("QUERIES", &path)

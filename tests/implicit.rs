@@ -161,16 +161,11 @@ fn bdf2_converges_faster_than_backward_euler() {
 /// run ends there.
 #[test]
 fn an_implicit_solve_that_cannot_converge_is_a_coupling_failure() {
-    let out = out_dir("implicit_diverged");
-    let o = out.display().to_string();
     let args = [
-        "run", &case("constricted_channel_coarse.toml"), "--out", &o, "--set", IMPLICIT, "--set", "numerics.implicit_tolerance=1e-15",
-        "--set", "numerics.implicit_max_iterations=1", "--set", "time.t_end=0.01",
+        "--set", IMPLICIT, "--set", "numerics.implicit_tolerance=1e-15", "--set", "numerics.implicit_max_iterations=1",
+        "--set", "time.t_end=0.01",
     ];
-    let o = capflow(1, &args);
-    assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
-    let s = summary(&out);
-    assert_eq!(s["converged"], false);
+    let (s, _) = run_failing("constricted_channel_coarse.toml", "implicit_diverged", &args);
     assert_eq!(s["failure_kind"], "coupling_diverged", "{}", s["failure"]);
 }
 

@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::{root, session_command, Guarded};
+use common::{root, session_command, venv_python, Guarded};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
@@ -17,15 +17,10 @@ use std::sync::{Mutex, OnceLock};
 
 const SHAPE: [&str; 3] = ["4", "4", "4"];
 
-fn python() -> PathBuf {
-    let py = root().join(".venv").join("bin").join("python");
-    assert!(py.exists(), "{} not found: run scripts/setup.sh --test (makes the venv with numpy, scipy, matplotlib, openpnm)", py.display());
-    py
-}
 
 /// Run the example with `args` (plus the small shape); insist on exit 0; stdout.
 fn example_text(map: &Path, args: &[&str]) -> String {
-    let mut cmd = session_command(python());
+    let mut cmd = session_command(venv_python());
     cmd.arg(root().join("examples").join("pore_network.py"))
         .arg("--map")
         .arg(map)
@@ -226,7 +221,7 @@ fn synthetic_map_table_and_bad_input() {
     let text = example_text(&map, &["--modulus", "1e-4", "1e-3"]);
     assert!(text.contains("Gs [N/m]") && text.contains("K/K0") && text.lines().count() >= 5, "no table:\n{text}");
     // a preinflation outside the map is refused (exit 2), not extrapolated
-    let mut cmd = session_command(python());
+    let mut cmd = session_command(venv_python());
     cmd.arg(root().join("examples").join("pore_network.py"))
         .arg("--map")
         .arg(&map)

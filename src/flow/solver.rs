@@ -229,10 +229,17 @@ impl FlowSolver {
     /// old state and the predictor history; on failure the state is left at u_k.
     pub fn resolve_step(&mut self) -> Result<StepReport> {
         let (rep, step) = self.solve_from("resolve")?;
+        self.finish_step_solve(&rep, step, "the fluid solve with the implicit update's forces")
+    }
+
+    /// The end of a step's Newton solve: on failure the state back at u_k and a
+    /// `newton_diverged` error naming `what`; else the kept Jacobian marked for refreshing when
+    /// Newton needed `refresh_after` iterations.
+    fn finish_step_solve(&mut self, rep: &SolveReport, step: StepReport, what: &str) -> Result<StepReport> {
         if !rep.converged {
             self.x.copy_from(&self.x_prev)?;
             return Err(Error::Failed(FailureKind::NewtonDiverged, format!(
-                "the fluid solve with the implicit update's forces did not converge: {} after {} iterations, ‖R‖ = {:.3e}",
+                "{what} did not converge: {} after {} iterations, ‖R‖ = {:.3e}",
                 rep.reason_name, rep.iterations, rep.residual_norm
             )));
         }
@@ -368,16 +375,7 @@ impl FlowSolver {
             step.residual_norm = s2.residual_norm;
             rep = r2;
         }
-        if !rep.converged {
-            self.x.copy_from(&self.x_prev)?;
-            return Err(Error::Failed(FailureKind::NewtonDiverged, format!(
-                "Newton did not converge: {} after {} iterations, ‖R‖ = {:.3e}",
-                rep.reason_name, rep.iterations, rep.residual_norm
-            )));
-        }
-        if step.newton_its as usize >= self.refresh_after {
-            self.snes.problem_mut().jacobian.valid = false;
-        }
+        let step = self.finish_step_solve(&rep, step, "Newton")?;
         self.dt_prev = Some(dt);
         Ok(step)
     }

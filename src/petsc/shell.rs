@@ -23,41 +23,44 @@ pub trait ShellProblem: NonlinearProblem {
     fn apply_preconditioner(&mut self, x: &Vector, y: &mut Vector) -> std::result::Result<(), String>;
 }
 
-unsafe extern "C" fn shell_mult<P: ShellProblem>(a: sys::Mat, x: sys::Vec, y: sys::Vec) -> sys::PetscErrorCode {
-    let mut ctx: *mut c_void = std::ptr::null_mut();
-    // SAFETY: `a` is the shell made in `Snes::new_shell` with the live `Context<P>` as its
-    // context; PETSc calls this only from within `SNESSolve` (the Krylov solve).
-    let code = unsafe { sys::MatShellGetContext(a, &mut ctx as *mut *mut c_void as *mut c_void) };
-    if code != 0 {
-        return code;
-    }
-    // SAFETY: as above; no other callback of this SNES runs at the same time.
+/// Run `f` on the problem behind `ctx` with views of `x` and `y`, catching a panic; the
+/// PETSc error code of the callback (`what` names it in the message).
+fn shell_call<P: ShellProblem>(
+    ctx: *mut c_void,
+    (x, y): (sys::Vec, sys::Vec),
+    what: &str,
+    f: impl FnOnce(&mut P, &Vector, &mut Vector) -> std::result::Result<(), String>,
+) -> sys::PetscErrorCode {
+    // SAFETY: `ctx` is the live `Context<P>` registered in `Snes::new_shell`; PETSc calls the
+    // shell's operations only from within `SNESSolve`, one at a time.
     let ctx = unsafe { &mut *(ctx as *mut Context<P>) };
     let xv = Vector::view(x);
     let mut yv = Vector::view(y);
-    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| ctx.problem.apply_jacobian(&xv, &mut yv)));
-    match callback_result("Jacobian product", out) {
+    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(&mut ctx.problem, &xv, &mut yv)));
+    match callback_result(what, out) {
         Ok(()) => 0,
         Err(code) => code,
     }
 }
 
+unsafe extern "C" fn shell_mult<P: ShellProblem>(a: sys::Mat, x: sys::Vec, y: sys::Vec) -> sys::PetscErrorCode {
+    let mut ctx: *mut c_void = std::ptr::null_mut();
+    // SAFETY: `a` is the shell made in `Snes::new_shell`, its context the `Context<P>`.
+    let code = unsafe { sys::MatShellGetContext(a, &mut ctx as *mut *mut c_void as *mut c_void) };
+    if code != 0 {
+        return code;
+    }
+    shell_call::<P>(ctx, (x, y), "Jacobian product", |p, x, y| p.apply_jacobian(x, y))
+}
+
 unsafe extern "C" fn shell_apply<P: ShellProblem>(pc: sys::PC, x: sys::Vec, y: sys::Vec) -> sys::PetscErrorCode {
     let mut ctx: *mut c_void = std::ptr::null_mut();
-    // SAFETY: `pc` is the shell PC set up in `Snes::new_shell` with the live `Context<P>`.
+    // SAFETY: `pc` is the shell PC set up in `Snes::new_shell` with the `Context<P>`.
     let code = unsafe { sys::PCShellGetContext(pc, &mut ctx as *mut *mut c_void as *mut c_void) };
     if code != 0 {
         return code;
     }
-    // SAFETY: as in `shell_mult`.
-    let ctx = unsafe { &mut *(ctx as *mut Context<P>) };
-    let xv = Vector::view(x);
-    let mut yv = Vector::view(y);
-    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| ctx.problem.apply_preconditioner(&xv, &mut yv)));
-    match callback_result("preconditioner", out) {
-        Ok(()) => 0,
-        Err(code) => code,
-    }
+    shell_call::<P>(ctx, (x, y), "preconditioner", |p, x, y| p.apply_preconditioner(x, y))
 }
 
 impl<P: ShellProblem> Snes<P> {

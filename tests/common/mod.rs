@@ -224,3 +224,26 @@ pub fn run_case(case_name: &str, ranks: usize, tag: &str, extra: &[&str]) -> (Pa
     let s = summary(&out);
     (out, s)
 }
+
+/// The project's Python (`.venv`, made by `scripts/setup.sh --test` with numpy, scipy,
+/// matplotlib, openpnm).
+pub fn venv_python() -> PathBuf {
+    let py = root().join(".venv").join("bin").join("python");
+    assert!(py.exists(), "{} not found: run scripts/setup.sh --test (makes the venv with numpy, scipy, matplotlib, openpnm)", py.display());
+    py
+}
+
+/// Run `capflow run CASE --out target/test-out/TAG ARGS...` serially, insist that it fails as
+/// a solver failure (exit 3) with `converged = false`; its summary and stderr.
+pub fn run_failing(case_name: &str, tag: &str, args: &[&str]) -> (serde_json::Value, String) {
+    let out = out_dir(tag);
+    let (c, o) = (case(case_name), out.display().to_string());
+    let mut all = vec!["run", c.as_str(), "--out", o.as_str()];
+    all.extend_from_slice(args);
+    let r = capflow(1, &all);
+    let err = String::from_utf8_lossy(&r.stderr).to_string();
+    assert_eq!(r.status.code(), Some(3), "{all:?}: {err}");
+    let s = summary(&out);
+    assert_eq!(s["converged"], false);
+    (s, err)
+}
