@@ -547,8 +547,7 @@ fn implicit_membrane_step(
     rep.jacobian_assemblies += again.jacobian_assemblies;
     rep.wall_s += again.wall_s;
     let field = solver.snes.problem_mut().local_field(&solver.x)?;
-    let mut report = c.finish_step(mesh, locator, &before, locs)?;
-    report.implicit = implicit;
+    let report = c.finish_step(mesh, locator, &before, locs)?;
     let regridded = report.remesh.split + report.remesh.merged + report.folds > 0;
     c.history = (!regridded).then_some(before);
     Ok((rep, report, field))

@@ -287,11 +287,6 @@ impl FlowSolver {
         self.dt_prev
     }
 
-    /// The previous state u_{k−1} (valid between steps: the state before the last step).
-    pub fn previous_state(&self) -> &Vector {
-        &self.x_prev
-    }
-
     /// Forget the previous state (the next step's predictor is u_k itself).
     pub fn reset_history(&mut self) {
         self.dt_prev = None;

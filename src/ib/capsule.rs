@@ -71,8 +71,6 @@ pub struct MembraneReport {
     pub folds: usize,
     /// Largest displacement of a membrane point over the step, in sizes of its element.
     pub displacement: f64,
-    /// The implicit update's solver counts (zero for the other schemes).
-    pub implicit: super::implicit::ImplicitReport,
 }
 
 /// The capsule: its membrane, force terms, and the policy of the membrane stages.
@@ -238,7 +236,7 @@ impl CapsuleStage {
         // a point the update or the correction carried through the wall fails this step (an
         // adaptive run retries it at half the Δt), not the next one, which would start from it
         coupling::locate_all(locator, &self.membrane.points)?;
-        Ok(MembraneReport { volume_shift, remesh, folds, displacement, ..Default::default() })
+        Ok(MembraneReport { volume_shift, remesh, folds, displacement })
     }
 
     /// max_k |X_k − before_k| / h_k, h_k the smaller side of the element `locs[k]` the point

@@ -58,8 +58,6 @@ impl Default for ImplicitSettings {
 /// What one implicit update did.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ImplicitReport {
-    pub newton_iterations: usize,
-    pub krylov_iterations: usize,
     /// Fluid back-solves of the update (residuals and Jacobian products).
     pub back_solves: usize,
 }
@@ -278,11 +276,7 @@ pub fn implicit_update(
     if step.last.as_deref() != Some(&xs[..]) {
         step.residual_of(&xs)?;
     }
-    let report = ImplicitReport {
-        newton_iterations: rep.iterations.max(0) as usize,
-        krylov_iterations: rep.linear_iterations.max(0) as usize,
-        back_solves: step.back_solves,
-    };
+    let report = ImplicitReport { back_solves: step.back_solves };
     step.fluid.x.axpy(-1.0, &step.response)?;
     for (p, q) in membrane.points.iter_mut().enumerate() {
         *q = [xs[2 * p], xs[2 * p + 1]];
