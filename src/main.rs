@@ -5,6 +5,7 @@ use capflow::error::{Error, Result};
 use capflow::fem::geometry::Geometry;
 use capflow::ib::capsule::CouplingScheme;
 use capflow::petsc::Petsc;
+use capflow::mesh::Grading;
 use capflow::{bench, run, verify};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
@@ -211,6 +212,15 @@ enum Verify {
         /// Mesh levels (8·2^k × 2·2^k elements).
         #[arg(long, default_value_t = 4)]
         levels: usize,
+        /// Row height at the symmetry line over row height at the wall (as mesh.wall_grading).
+        #[arg(long, default_value_t = 1.0)]
+        wall_grading: f64,
+        /// Element length far from the throat over at the throat (as mesh.throat_refinement).
+        #[arg(long, default_value_t = 1.0)]
+        throat_refinement: f64,
+        /// Half width of the refined band in units of L (as mesh.throat_width).
+        #[arg(long, default_value_t = 0.1)]
+        throat_width: f64,
         /// Write the study as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -231,8 +241,9 @@ fn main() {
         None => cmd_run(RunArgs { case: None, out: None, set: Vec::new(), restart: None, petsc: Vec::new() }),
         Some(Command::Run(a)) => cmd_run(a),
         Some(Command::Check { case, set, ranks }) => cmd_check(&case, &set, ranks),
-        Some(Command::Verify { what: Verify::Mms { geometry, levels, json, petsc } }) => {
-            cmd_mms(geometry, levels, json, &petsc)
+        Some(Command::Verify { what: Verify::Mms { geometry, levels, wall_grading, throat_refinement, throat_width, json, petsc } }) => {
+            let grading = Grading { wall_ratio: wall_grading, throat_ratio: throat_refinement, throat_width };
+            cmd_mms(geometry, levels, grading, json, &petsc)
         }
         Some(Command::Laws { poisson }) => cmd_laws(poisson),
         Some(Command::Bench { mesh, steps, dt, repeats, json, petsc }) => {
@@ -477,9 +488,16 @@ fn describe(c: &Case) -> String {
     s
 }
 
-fn cmd_mms(geometry: GeometryArg, levels: usize, json: Option<PathBuf>, petsc_opts: &[String]) -> i32 {
+fn cmd_mms(geometry: GeometryArg, levels: usize, grading: Grading, json: Option<PathBuf>, petsc_opts: &[String]) -> i32 {
+    let ratio_ok = |r: f64| (1.0..=1000.0).contains(&r);
     let early = if levels < 2 || levels > 7 {
         Some(Error::Input(format!("--levels {levels}: allowed 2..=7")))
+    } else if !ratio_ok(grading.wall_ratio) {
+        Some(Error::Input(format!("--wall-grading {}: a ratio of element sizes; allowed 1 (uniform) to 1000", grading.wall_ratio)))
+    } else if !ratio_ok(grading.throat_ratio) {
+        Some(Error::Input(format!("--throat-refinement {}: a ratio of element sizes; allowed 1 (uniform) to 1000", grading.throat_ratio)))
+    } else if !(grading.throat_width > 0.0 && grading.throat_width <= 0.5) {
+        Some(Error::Input(format!("--throat-width {}: half width of the refined band in units of L; allowed (0, 0.5]", grading.throat_width)))
     } else {
         None
     };
@@ -488,9 +506,14 @@ fn cmd_mms(geometry: GeometryArg, levels: usize, json: Option<PathBuf>, petsc_op
         GeometryArg::Axisymmetric => Geometry::Axisymmetric,
     };
     with_petsc(petsc_opts, "", early, |petsc| {
-        let lv = verify::mms::study(petsc, g, levels)?;
+        let lv = verify::mms::study(petsc, g, levels, &grading)?;
         if petsc.rank() == 0 {
-            println!("manufactured solution, {:?}, inertia on, curved constricted mesh (β = {}):", g, verify::mms::BETA);
+            let graded = if grading.is_graded() {
+                format!(", rows graded {} to the wall, columns {}× denser at the throat", grading.wall_ratio, grading.throat_ratio)
+            } else {
+                String::new()
+            };
+            println!("manufactured solution, {:?}, inertia on, curved constricted mesh (β = {}){graded}:", g, verify::mms::BETA);
             print!("{}", verify::mms::table(&lv));
             if let Some(p) = &json {
                 capflow::output::write_json_atomic(p, &verify::mms::to_json(&lv))

@@ -334,8 +334,7 @@ pub fn run_transient(
 ) -> Ending {
     let locator = Locator::new(mesh);
     // one element short of the outlet plane
-    let x_last = mesh.nodes[mesh.node_index(mesh.node_columns() - 1, 0)][0];
-    let outlet_x = x_last - (x_last - mesh.nodes[0][0]) / mesh.nex as f64;
+    let outlet_x = mesh.nodes[mesh.node_index(mesh.node_columns() - 3, 0)][0];
     let mut warner = LimitWarning::new(capsule.as_deref(), ctl);
     let mut budget = Budget { attempts: 0, started: Instant::now() };
     while !finished(comm, ctl, &clock, capsule.as_deref(), outlet_x) {

@@ -365,3 +365,16 @@ fn a_jump_at_the_smallest_step_is_written_as_its_kind() {
     assert_eq!(s["failure_kind"], "jump", "{}", s["failure"]);
     assert_eq!(num(&s, "steps"), 0.0);
 }
+
+/// The mesh grading keys: ratios in [1, 1000], the band's width in (0, 0.5], rows graded only
+/// with two rows or more, and no grading in the shear box.
+#[test]
+fn mesh_grading_out_of_range() {
+    let c = case(CHANNEL);
+    expect_exit(1, &["check", &c, "--set", "mesh.wall_grading=0.5"], 2, "mesh.wall_grading = 0.5");
+    expect_exit(1, &["check", &c, "--set", "mesh.throat_refinement=2000"], 2, "mesh.throat_refinement = 2000");
+    expect_exit(1, &["check", &c, "--set", "mesh.throat_width=0.7"], 2, "allowed (0, 0.5]");
+    expect_exit(1, &["check", &c, "--set", "mesh.wall_grading=3", "--set", "mesh.ney=1"], 2, "needs mesh.ney ≥ 2");
+    expect_exit(1, &["check", &case("shear_flow_coarse.toml"), "--set", "mesh.wall_grading=2"], 2, "scene shear_box has a uniform mesh");
+    expect_exit(1, &["verify", "mms", "--geometry", "planar", "--wall-grading", "0"], 2, "--wall-grading 0");
+}

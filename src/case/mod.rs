@@ -7,6 +7,7 @@ use crate::fem::geometry::Geometry;
 use crate::ib::capsule::CouplingScheme;
 use crate::ib::implicit::ImplicitSettings;
 use crate::flow::solver::TimeScheme;
+use crate::mesh::Grading;
 pub use schema::CaseFile;
 use std::path::Path;
 
@@ -60,7 +61,7 @@ pub struct CapsuleParams {
     pub center: [f64; 2],
     pub points: usize,
     pub volume_correction: bool,
-    /// Range c of the wall repulsion, δ = c H(x)/n_y (0: off; see `membrane::contact`).
+    /// Range c of the wall repulsion, δ = c times the wall row's height (0: off; see `membrane::contact`).
     pub wall_contact: f64,
     /// Tension-field relaxation (see `membrane::laws::relaxed_tensions`).
     pub tension_field: bool,
@@ -95,6 +96,8 @@ pub struct Case {
     pub beta: f64,
     pub nex: usize,
     pub ney: usize,
+    /// `mesh.wall_grading`, `mesh.throat_refinement`, `mesh.throat_width`.
+    pub grading: Grading,
     pub density: f64,
     pub viscosity: f64,
     /// Reynolds number of SPEC §4.
@@ -233,6 +236,30 @@ impl Case {
     /// Wall half height H(x) (eq. 3-1); the shear box returns half its side.
     pub fn wall(&self, x: f64) -> f64 {
         self.wall_profile().height(x)
+    }
+    /// The length of the element column at x (m): L/nex on a uniform mesh.
+    pub fn element_length(&self, x: f64) -> f64 {
+        self.grading.element_length(self.length, self.nex, x)
+    }
+    /// The height of the wall row at x (m): H(x)/ney on a uniform mesh, the box's L/ney.
+    pub fn wall_element_height(&self, x: f64) -> f64 {
+        self.local_height(x) * self.grading.wall_row_fraction(self.ney)
+    }
+    /// The height of the row at the symmetry line (axis) at x (m), the mesh's tallest there.
+    pub fn axis_element_height(&self, x: f64) -> f64 {
+        self.local_height(x) * self.grading.axis_row_fraction(self.ney)
+    }
+    /// The span the rows divide at x: H(x), or the side L of the shear box.
+    fn local_height(&self, x: f64) -> f64 {
+        match self.scene {
+            Scene::ShearBox => self.length,
+            _ => self.wall(x),
+        }
+    }
+    /// The largest element side of the mesh (m).
+    pub fn largest_element(&self) -> f64 {
+        let far = self.element_length(0.0).max(self.element_length(0.5 * self.length));
+        far.max(self.axis_element_height(0.0))
     }
     /// The wall profile H(x) of eq. 3-1 (three numbers).
     pub fn wall_profile(&self) -> crate::mesh::WallProfile {
@@ -378,6 +405,7 @@ pub fn validate(file: CaseFile) -> Result<Case> {
         beta,
         nex: mesh_count("mesh.nex", file.mesh.nex)?,
         ney: mesh_count("mesh.ney", file.mesh.ney)?,
+        grading: validate_grading(scene, &file.mesh)?,
         density: fluid.density,
         viscosity: fluid.viscosity,
         re: fluid.re,
@@ -411,6 +439,35 @@ pub fn validate(file: CaseFile) -> Result<Case> {
     }
     validate_time_policy(&mut case, file.time.as_ref())?;
     Ok(case)
+}
+
+/// The mesh grading of `[mesh]`: each ratio in [1, 1000] (1 = uniform), the band's half width
+/// in (0, 0.5] L, and only in the channel and capillary, whose walls it grades toward.
+fn validate_grading(scene: Scene, m: &schema::MeshSection) -> Result<Grading> {
+    let d = Grading::UNIFORM;
+    let ratio = |key: &str, v: Option<f64>| -> Result<f64> {
+        match v {
+            None => Ok(1.0),
+            Some(r) if (1.0..=1000.0).contains(&r) => Ok(r),
+            Some(r) => input(format!("{key} = {r}: a ratio of element sizes; allowed 1 (uniform) to 1000")),
+        }
+    };
+    let grading = Grading {
+        wall_ratio: ratio("mesh.wall_grading", m.wall_grading)?,
+        throat_ratio: ratio("mesh.throat_refinement", m.throat_refinement)?,
+        throat_width: match m.throat_width {
+            None => d.throat_width,
+            Some(w) if w > 0.0 && w <= 0.5 => w,
+            Some(w) => return input(format!("mesh.throat_width = {w}: half width of the refined band in units of L; allowed (0, 0.5]")),
+        },
+    };
+    if scene == Scene::ShearBox && (grading.is_graded() || m.throat_width.is_some()) {
+        return input("mesh.wall_grading / mesh.throat_refinement / mesh.throat_width: scene shear_box has a uniform mesh; remove them");
+    }
+    if grading.wall_ratio > 1.0 && m.ney < 2 {
+        return input(format!("mesh.wall_grading = {}: grades the rows, needs mesh.ney ≥ 2 (ney = {})", grading.wall_ratio, m.ney));
+    }
+    Ok(grading)
 }
 
 /// L, Hs and β (the shear box: L, L/2 and 1).
@@ -881,13 +938,9 @@ pub fn default_points(case: &Case, radius: f64, center: [f64; 2]) -> usize {
     ((length / (case.numerics.split_fraction * h)).ceil() + ends).max(16.0) as usize
 }
 
-/// The smaller side of the elements at x (m).
+/// The smaller side of the element at x on the symmetry line (m).
 fn element_size(case: &Case, x: f64) -> f64 {
-    let across = match case.scene {
-        Scene::ShearBox => case.length,
-        _ => case.wall(x),
-    };
-    (case.length / case.nex as f64).min(across / case.ney as f64)
+    case.element_length(x).min(case.axis_element_height(x))
 }
 
 /// The capillary number at and below which a capsule counts as stiff for [`warnings`]: the

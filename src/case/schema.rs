@@ -45,6 +45,17 @@ pub struct MeshSection {
     pub nex: i64,
     /// Elements across (y or r).
     pub ney: i64,
+    /// Row height at the symmetry line over row height at the wall, ≥ 1 (default 1: uniform
+    /// rows); the rows form a geometric series (see `mesh::grading`). Channel and capillary.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_grading: Option<f64>,
+    /// Element length far from the throat over element length at the throat, ≥ 1 (default 1:
+    /// uniform columns). Channel and capillary.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub throat_refinement: Option<f64>,
+    /// Half width of the refined band around the throat in units of L (default 0.1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub throat_width: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -32,24 +32,33 @@ impl Location {
     }
 }
 
-/// Finds the element containing a point on a structured (channel or box) mesh.
+/// Finds the element containing a point on a structured (channel or box) mesh, uniform or
+/// graded: the element column by bisection in the column boundaries x_i, the row by bisection
+/// in the row fractions s_j of the column's height at x (exact inside an element, whose map is
+/// linear in the row fraction), then the inverse isoparametric map, stepping to a neighbour
+/// where it lands outside.
 pub struct Locator<'a> {
     mesh: &'a StructuredMesh,
-    x0: f64,
-    dx: f64,
+    /// x of the element boundaries, nex + 1 of them.
+    columns: Vec<f64>,
+    /// Row fractions (y − y_bottom)/(y_top − y_bottom) of the element boundaries, ney + 1.
+    rows: Vec<f64>,
 }
 
 impl<'a> Locator<'a> {
     pub fn new(mesh: &'a StructuredMesh) -> Locator<'a> {
-        let x0 = mesh.nodes[0][0];
-        let x1 = mesh.nodes[mesh.node_index(mesh.node_columns() - 1, 0)][0];
-        Locator { mesh, x0, dx: (x1 - x0) / mesh.nex as f64 }
+        let columns = (0..=mesh.nex).map(|i| mesh.nodes[mesh.node_index(2 * i, 0)][0]).collect();
+        let y = |j: usize| mesh.nodes[mesh.node_index(0, j)][1];
+        let (bottom, top) = (y(0), y(2 * mesh.ney));
+        let rows = (0..=mesh.ney).map(|j| (y(2 * j) - bottom) / (top - bottom)).collect();
+        Locator { mesh, columns, rows }
     }
 
     /// Bottom and top of element column ex at x (quadratic through its three node columns).
     fn column_bounds(&self, ex: usize, x: f64) -> (f64, f64) {
         let m = self.mesh;
-        let xi = 2.0 * (x - (self.x0 + (ex as f64 + 0.5) * self.dx)) / self.dx;
+        let (x0, x1) = (self.columns[ex], self.columns[ex + 1]);
+        let xi = (2.0 * x - x0 - x1) / (x1 - x0);
         let l = [0.5 * xi * (xi - 1.0), 1.0 - xi * xi, 0.5 * xi * (xi + 1.0)];
         let (mut lo, mut hi) = (0.0, 0.0);
         for a in 0..3 {
@@ -57,6 +66,12 @@ impl<'a> Locator<'a> {
             hi += l[a] * m.nodes[m.node_index(2 * ex + a, m.nodes_per_column() - 1)][1];
         }
         (lo, hi)
+    }
+
+    /// The interval k of sorted boundaries b_0 < … < b_n with b_k ≤ v < b_{k+1}, clamped to 0..n.
+    fn interval(boundaries: &[f64], v: f64) -> usize {
+        let n = boundaries.len() - 1;
+        boundaries.partition_point(|&b| b <= v).saturating_sub(1).min(n - 1)
     }
 
     /// The element containing `x` and its reference coordinates, or None outside the mesh.
@@ -67,17 +82,18 @@ impl<'a> Locator<'a> {
         if !x[0].is_finite() || !x[1].is_finite() {
             return None;
         }
-        let fx = (x[0] - self.x0) / self.dx;
-        if fx < -tol || fx > m.nex as f64 + tol {
+        let (first, last) = (self.columns[0], self.columns[m.nex]);
+        let slack = tol * (last - first);
+        if x[0] < first - slack || x[0] > last + slack {
             return None;
         }
-        let mut ex = (fx.floor().max(0.0) as usize).min(m.nex - 1);
+        let mut ex = Locator::interval(&self.columns, x[0]);
         let (lo, hi) = self.column_bounds(ex, x[0]);
-        let fy = (x[1] - lo) / (hi - lo) * m.ney as f64;
-        if fy < -tol * m.ney as f64 || fy > m.ney as f64 * (1.0 + tol) {
+        let fy = (x[1] - lo) / (hi - lo);
+        if fy < -tol || fy > 1.0 + tol {
             return None;
         }
-        let mut ey = (fy.floor().max(0.0) as usize).min(m.ney - 1);
+        let mut ey = Locator::interval(&self.rows, fy);
         for _ in 0..8 {
             let coords = m.element_coords(ex, ey);
             let xi = inverse_map(&coords, x, 1e-11)?;
@@ -175,22 +191,36 @@ mod tests {
         }
     }
 
+    /// The channel with rows 16× thinner at the wall and columns 4× denser at the throat.
+    fn graded_channel() -> StructuredMesh {
+        let (l, hs, h0) = (4.5e-3, 0.5e-3, 0.215e-3);
+        let grading = crate::mesh::Grading { wall_ratio: 16.0, throat_ratio: 4.0, throat_width: 0.08 };
+        StructuredMesh::graded_channel(l, 27, 6, &grading, move |x| {
+            0.5 * (hs + h0) + 0.5 * (hs - h0) * (2.0 * std::f64::consts::PI * x / l).cos()
+        })
+    }
+
+    /// Points mapped from random reference coordinates of random elements are found in their
+    /// element (or a neighbour sharing the point) with the same physical position, uniform
+    /// and graded; points off the mesh are not.
     #[test]
     fn locate_finds_nodes_and_random_points() {
-        let m = channel();
-        let loc = Locator::new(&m);
-        let mut rng = Lcg(7);
-        for _ in 0..500 {
-            let ex = (rng.next() * m.nex as f64) as usize;
-            let ey = (rng.next() * m.ney as f64) as usize;
-            let xi = [2.0 * rng.next() - 1.0, 2.0 * rng.next() - 1.0];
-            let x = crate::fem::geometry::map(&m.element_coords(ex, ey), xi);
-            let l = loc.locate(x).expect("inside");
-            let back = crate::fem::geometry::map(&m.element_coords(l.ex, l.ey), l.xi);
-            assert!((back[0] - x[0]).abs() < 1e-15 && (back[1] - x[1]).abs() < 1e-15);
+        for m in [channel(), graded_channel()] {
+            let loc = Locator::new(&m);
+            let mut rng = Lcg(7);
+            for _ in 0..500 {
+                let ex = (rng.next() * m.nex as f64) as usize;
+                let ey = (rng.next() * m.ney as f64) as usize;
+                let xi = [2.0 * rng.next() - 1.0, 2.0 * rng.next() - 1.0];
+                let x = crate::fem::geometry::map(&m.element_coords(ex, ey), xi);
+                let l = loc.locate(x).expect("inside");
+                assert!(l.ex.abs_diff(ex) <= 1 && l.ey.abs_diff(ey) <= 1);
+                let back = crate::fem::geometry::map(&m.element_coords(l.ex, l.ey), l.xi);
+                assert!((back[0] - x[0]).abs() < 1e-15 && (back[1] - x[1]).abs() < 1e-15);
+            }
+            assert!(loc.locate([-1e-4, 1e-4]).is_none());
+            assert!(loc.locate([2.25e-3, 0.3e-3]).is_none(), "above the throat wall");
         }
-        assert!(loc.locate([-1e-4, 1e-4]).is_none());
-        assert!(loc.locate([2.25e-3, 0.3e-3]).is_none(), "above the throat wall");
     }
 
     /// Spreading is the adjoint of interpolation: Σ_i R_i·U_i = Σ_e T1 h t1·(u(X_{e+1}) − u(X_e)).

@@ -8,8 +8,9 @@
 //! because its capsules lost 16–30% of their volume (§5.4); capflow conserves the volume.
 //!
 //! `capsule.wall_contact = c` (0, the default, is off) stands in for the missing film
-//! pressure with a repulsion acting only within the range δ(x) = c · H(x)/n_y (a fraction c of
-//! the radial element size at the point). At a normal gap d < δ the wall pushes the membrane
+//! pressure with a repulsion acting only within the range δ(x) = c · f_w H(x), a fraction c of
+//! the height of the mesh's wall row at the point (f_w = 1/n_y on a uniform mesh, the wall
+//! row's share of the half height on a graded one). At a normal gap d < δ the wall pushes the membrane
 //! with the pressure
 //!
 //! p(d) = p_c (δ/d − 1)²,   p_c = Gs / a,
@@ -76,12 +77,12 @@ fn film_potential(d: Dual, delta: Dual, p_c: f64) -> Dual {
 /// The wall y = H(x) of a channel or capillary half domain and the mesh rows under it.
 #[derive(Clone, Debug)]
 pub struct WallContact {
-    /// c of δ = c H(x)/n_y.
+    /// c of δ = c f_w H(x).
     pub range_fraction: f64,
     /// p_c = Gs / a (Pa).
     pub pressure_scale: f64,
-    /// Elements across the half height, n_y.
-    pub ney: usize,
+    /// f_w: the share of the half height H(x) taken by the mesh's wall row (1/n_y uniform).
+    pub wall_row: f64,
     /// H(x).
     pub wall: WallProfile,
     /// Planar (per unit depth) or axisymmetric (per radian) membrane area.
@@ -96,7 +97,7 @@ impl WallContact {
     pub fn gap(&self, p: [f64; 2]) -> (f64, [f64; 2], f64) {
         let (h, s) = (self.wall.height(p[0]), self.wall.slope(p[0]));
         let norm = (1.0 + s * s).sqrt();
-        ((h - p[1]) / norm, [s / norm, -1.0 / norm], self.range_fraction * h / self.ney as f64)
+        ((h - p[1]) / norm, [s / norm, -1.0 / norm], self.range_fraction * self.wall_row * h)
     }
 
     /// Point k's term A_k Φ(d_k, δ_k) of W_c on the stencil `q` = [X_{k−1}, X_k, X_{k+1}];
@@ -104,7 +105,7 @@ impl WallContact {
     fn point_energy(&self, q: [Dual; 6], has: [bool; 2]) -> Dual {
         let (h, s) = self.wall.height_and_slope_dual(q[2]);
         let d = (h - q[3]) / (Dual::constant(1.0) + s * s).sqrt();
-        let delta = h.scale(self.range_fraction / self.ney as f64);
+        let delta = h.scale(self.range_fraction * self.wall_row);
         if d.v >= delta.v {
             return Dual::constant(0.0);
         }
@@ -216,7 +217,7 @@ mod tests {
 
     fn flat_wall(h: f64, measure: Measure) -> WallContact {
         let wall = WallProfile { inlet_half_height: h, throat_half_height: h, length: 1.0 };
-        WallContact { range_fraction: 0.5, pressure_scale: 2.0, ney: 10, wall, measure }
+        WallContact { range_fraction: 0.5, pressure_scale: 2.0, wall_row: 0.1, wall, measure }
     }
 
     #[test]
@@ -247,7 +248,7 @@ mod tests {
     #[test]
     fn gap_and_normal_of_a_sloping_wall() {
         let wall = WallProfile { inlet_half_height: 1.0, throat_half_height: 0.4, length: 2.0 };
-        let c = WallContact { range_fraction: 1.0, pressure_scale: 1.0, ney: 4, wall, measure: Measure::Planar };
+        let c = WallContact { range_fraction: 1.0, pressure_scale: 1.0, wall_row: 0.25, wall, measure: Measure::Planar };
         let p = [0.3, 0.7];
         let (d, n, delta) = c.gap(p);
         let (h, s) = (wall.height(p[0]), wall.slope(p[0]));

@@ -1,8 +1,10 @@
 //! The structured Q2 mesh (SPEC §2) and its partition into x-slabs with contiguous dof ownership.
 
+pub mod grading;
 pub mod partition;
 pub mod wall;
 
+pub use grading::Grading;
 pub use partition::DofLayout;
 pub use wall::WallProfile;
 
@@ -21,8 +23,8 @@ pub struct StructuredMesh {
 }
 
 impl StructuredMesh {
-    /// Channel or capillary of length `length` whose wall is `wall(x)` (eq. 3-1): node j of a
-    /// column sits at y = j / (2 ney) · H(x), so mid-side nodes lie on the curve.
+    /// Channel or capillary of length `length` whose wall is `wall(x)` (eq. 3-1), uniform: node j
+    /// of a column sits at y = j / (2 ney) · H(x), so mid-side nodes lie on the curve.
     pub fn channel(length: f64, nex: usize, ney: usize, wall: impl Fn(f64) -> f64) -> StructuredMesh {
         let (nx, ny) = (2 * nex + 1, 2 * ney + 1);
         let mut nodes = Vec::with_capacity(nx * ny);
@@ -31,6 +33,26 @@ impl StructuredMesh {
             let h = wall(x);
             for j in 0..ny {
                 nodes.push([x, h * j as f64 / (2 * ney) as f64]);
+            }
+        }
+        StructuredMesh { nex, ney, nodes }
+    }
+
+    /// The channel or capillary graded by `grading` (see [`grading`]): element boundaries at
+    /// the columns x_i and row fractions s_j, mid-side nodes at the midpoints of both, node
+    /// (i, j) at y = s H(x) — the top row's nodes, mid-side ones included, on the wall. The
+    /// uniform grading gives [`StructuredMesh::channel`] to the bit.
+    pub fn graded_channel(length: f64, nex: usize, ney: usize, grading: &Grading, wall: impl Fn(f64) -> f64) -> StructuredMesh {
+        if !grading.is_graded() {
+            return StructuredMesh::channel(length, nex, ney, wall);
+        }
+        let xs = midpoint_refined(&grading.column_positions(length, nex));
+        let ss = midpoint_refined(&grading.row_fractions(ney));
+        let mut nodes = Vec::with_capacity(xs.len() * ss.len());
+        for &x in &xs {
+            let h = wall(x);
+            for &s in &ss {
+                nodes.push([x, h * s]);
             }
         }
         StructuredMesh { nex, ney, nodes }
@@ -96,6 +118,18 @@ impl StructuredMesh {
     }
 }
 
+/// Element boundaries b_0 < … < b_n with their midpoints between: the 2n + 1 node positions of
+/// a Q2 direction.
+fn midpoint_refined(boundaries: &[f64]) -> Vec<f64> {
+    let mut nodes = Vec::with_capacity(2 * boundaries.len() - 1);
+    for w in boundaries.windows(2) {
+        nodes.push(w[0]);
+        nodes.push(0.5 * (w[0] + w[1]));
+    }
+    nodes.push(boundaries[boundaries.len() - 1]);
+    nodes
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -113,5 +147,27 @@ mod tests {
         assert_eq!(c[0][0], c[6][0]);
         assert!(c[8][1] > c[2][1]);
         assert_eq!(m.sub_quads().len(), 4 * 27);
+    }
+
+    /// On a graded mesh every top node, mid-side ones included, lies on the wall; mid-side
+    /// nodes sit midway between their element's boundaries; the wall row is the stated share.
+    #[test]
+    fn graded_mesh_keeps_its_nodes_on_the_wall_and_midway() {
+        let (l, hs, h0) = (4.5e-3, 0.5e-3, 0.215e-3);
+        let wall = |x: f64| 0.5 * (hs + h0) + 0.5 * (hs - h0) * (2.0 * std::f64::consts::PI * x / l).cos();
+        let g = Grading { wall_ratio: 10.0, throat_ratio: 3.0, throat_width: 0.1 };
+        let m = StructuredMesh::graded_channel(l, 30, 5, &g, wall);
+        for i in 0..m.node_columns() {
+            let top = m.nodes[m.node_index(i, 2 * m.ney)];
+            assert!((top[1] - wall(top[0])).abs() < 1e-18);
+            for j in (1..m.nodes_per_column()).step_by(2) {
+                let (a, b, c) = (m.nodes[m.node_index(i, j - 1)], m.nodes[m.node_index(i, j)], m.nodes[m.node_index(i, j + 1)]);
+                assert!((b[1] - 0.5 * (a[1] + c[1])).abs() < 1e-18);
+            }
+        }
+        let c = m.element_coords(15, 4);
+        let wall_row = (c[6][1] - c[0][1]) / wall(c[0][0]);
+        assert!((wall_row - g.wall_row_fraction(5)).abs() < 1e-12);
+        assert!((m.element_coords(0, 0)[2][0] - m.element_coords(0, 0)[0][0]) > 2.5 * (c[2][0] - c[0][0]));
     }
 }

@@ -124,6 +124,17 @@ pub struct Summary {
     pub ndofs_per_rank: Vec<usize>,
     pub nex: usize,
     pub ney: usize,
+    /// `mesh.wall_grading`, `mesh.throat_refinement`, `mesh.throat_width` of a channel or
+    /// capillary run (1, 1, 0.1: uniform).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wall_grading: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub throat_refinement: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub throat_width: Option<f64>,
+    /// Height of the wall row at the throat (m): films in wall elements are h / this.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wall_element_throat: Option<f64>,
     pub re: f64,
     /// V̄ (m/s), or the shear rate k (1/s) of the shear box.
     pub mean_speed: f64,

@@ -34,7 +34,7 @@ fn force_terms(case: &Case, c: &crate::case::CapsuleParams) -> MembraneForces {
     let contact = (c.wall_contact > 0.0 && stiff).then(|| WallContact {
         range_fraction: c.wall_contact,
         pressure_scale: c.shear_modulus / c.radius,
-        ney: case.ney,
+        wall_row: case.grading.wall_row_fraction(case.ney),
         wall: case.wall_profile(),
         measure,
     });

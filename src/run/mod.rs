@@ -34,7 +34,7 @@ use std::time::Instant;
 pub fn build_mesh(case: &Case) -> StructuredMesh {
     match case.scene {
         Scene::ShearBox => StructuredMesh::shear_box(case.length, case.nex, case.ney),
-        _ => StructuredMesh::channel(case.length, case.nex, case.ney, |x| case.wall(x)),
+        _ => StructuredMesh::graded_channel(case.length, case.nex, case.ney, &case.grading, |x| case.wall(x)),
     }
 }
 
@@ -129,8 +129,14 @@ fn announce(petsc: &Petsc, case: &Case, s: &Setup, out: &Path) -> Result<()> {
         Some(c) => format!(", capsule a = {:.4e} m, Ca_s = {}, α = {}", c.radius, c.ca_s, c.preinflation),
         None => String::new(),
     };
+    let g = &case.grading;
+    let grading = if g.is_graded() {
+        format!(" (rows graded {} to the wall, columns {}× denser at the throat over ±{} L)", g.wall_ratio, g.throat_ratio, g.throat_width)
+    } else {
+        String::new()
+    };
     println!(
-        "capflow: {} ({}), {}×{} elements, {} dofs on {} rank(s), Re = {:.4}, V = {:.4e} m/s{capsule}",
+        "capflow: {} ({}), {}×{} elements{grading}, {} dofs on {} rank(s), Re = {:.4}, V = {:.4e} m/s{capsule}",
         case.scene.name(),
         if case.geometry == Geometry::Planar { "planar" } else { "axisymmetric" },
         case.nex,
@@ -146,6 +152,7 @@ fn announce(petsc: &Petsc, case: &Case, s: &Setup, out: &Path) -> Result<()> {
 /// The summary keys known before anything is solved.
 fn new_summary(case: &Case, s: &Setup) -> Summary {
     let layout = &s.solver.problem().layout;
+    let channel = case.scene != Scene::ShearBox;
     Summary {
         scene: case.scene.name().into(),
         ranks: layout.owned_counts().len(),
@@ -153,6 +160,10 @@ fn new_summary(case: &Case, s: &Setup) -> Summary {
         ndofs_per_rank: layout.owned_counts(),
         nex: case.nex,
         ney: case.ney,
+        wall_grading: channel.then_some(case.grading.wall_ratio),
+        throat_refinement: channel.then_some(case.grading.throat_ratio),
+        throat_width: channel.then_some(case.grading.throat_width),
+        wall_element_throat: channel.then(|| case.wall_element_height(0.5 * case.length)),
         re: case.re,
         mean_speed: case.speed,
         ..Default::default()

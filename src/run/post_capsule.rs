@@ -46,7 +46,7 @@ pub fn pressure_jump(petsc: &Petsc, s: &mut Setup, capsule: &CapsuleStage, case:
         // close the half polygon along the symmetry line
         poly.push(m.points[0]);
     }
-    let h = (case.length / case.nex as f64).max(case.half_height / case.ney as f64);
+    let h = case.largest_element();
     let band = case.numerics.jump_band * h;
     let field = s.solver.snes.problem_mut().local_field(&s.solver.x)?;
     let t = s.solver.problem().reduce_over_elements(petsc.world(), &field, |e, _, p| {

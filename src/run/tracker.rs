@@ -158,7 +158,7 @@ impl Tracker {
 
     /// The diagnosis of a failed run: [`sealed_throat`] at its last good step.
     pub fn sealed(&self, case: &Case) -> Option<String> {
-        let element = case.throat_half_height() / case.ney as f64;
+        let element = case.wall_element_height(0.5 * case.length);
         let smooth = smooth_rise(&self.recent);
         sealed_throat([self.last_ratio, self.max_ratio], self.last_film / element, smooth, self.t_last, &case.numerics)
     }

@@ -146,13 +146,13 @@ pub fn run(petsc: &Petsc, case: &Case, out: &Path, s: &mut Setup, summary: &mut 
 }
 
 /// A finished step whose state no flow can have: the membrane through the wall (a negative
-/// film), its front past the outlet plane, the centroid moving more than an element length
-/// L/nex in one step, or ΔP/ΔPc below 0 in a pressure-driven scene. Such a step is written
+/// film), its front past the outlet plane, the centroid moving more than the length of its
+/// element column in one step, or ΔP/ΔPc below 0 in a pressure-driven scene. Such a step is written
 /// (its row and snapshot show it) and ends the run as a failure of its kind, never as a
 /// normal end.
 pub fn non_physical(case: &Case, row: &SeriesRow) -> Option<Error> {
     let at = format!("step {}, t = {:.6e} s", row.step, row.t);
-    let element = case.length / case.nex as f64;
+    let element = case.element_length(row.x_cg);
     let (kind, what) = if row.h_min < 0.0 {
         (FailureKind::NegativeFilm, format!("the membrane is through the wall (film h_min = {:.3e} m)", row.h_min))
     } else if case.scene != Scene::ShearBox && row.x_front > case.length {

@@ -13,7 +13,7 @@ use crate::flow::bc::{BoundaryConditions, NaturalEdge, Traction};
 use crate::flow::post::{self, ErrorNorms, ExactSolution};
 use crate::flow::{FlowSolver, SolverOptions};
 use crate::fem::geometry::Edge;
-use crate::mesh::{DofLayout, StructuredMesh};
+use crate::mesh::{DofLayout, Grading, StructuredMesh};
 use crate::petsc::Petsc;
 use serde_json::{json, Value};
 use std::ops::{Add, Mul, Sub};
@@ -204,8 +204,9 @@ pub struct Level {
     pub errors: ErrorNorms,
 }
 
-/// Solve the manufactured problem on `levels` meshes (8·2^k × 2·2^k elements, k from 0).
-pub fn study(petsc: &Petsc, geometry: Geometry, levels: usize) -> Result<Vec<Level>> {
+/// Solve the manufactured problem on `levels` meshes (8·2^k × 2·2^k elements, k from 0), each
+/// graded by `grading` (the same ratios at every level, so the levels refine one smooth map).
+pub fn study(petsc: &Petsc, geometry: Geometry, levels: usize, grading: &Grading) -> Result<Vec<Level>> {
     let ms = Manufactured::new(geometry);
     let mut out = Vec::new();
     for k in 0..levels {
@@ -213,7 +214,7 @@ pub fn study(petsc: &Petsc, geometry: Geometry, levels: usize) -> Result<Vec<Lev
         if nex < petsc.size() {
             return Err(Error::Input(format!("--levels: level {k} has fewer element columns than ranks")));
         }
-        let mesh = StructuredMesh::channel(LENGTH, nex, ney, wall);
+        let mesh = StructuredMesh::graded_channel(LENGTH, nex, ney, grading, wall);
         let (nx, ny) = (mesh.node_columns(), mesh.nodes_per_column());
         let mut dirichlet = vec![[None, None]; nx * ny];
         for (n, xy) in mesh.nodes.iter().enumerate() {

@@ -115,7 +115,7 @@ fn wall_forces_are_the_gradient_of_the_film_energy() {
         for (topology, measure) in CASES {
             let centre = if topology == Topology::Closed { [1e-3, 0.1e-3] } else { [1e-3, 0.0] };
             for (shape, m) in curves(topology, centre, 0.9e-3) {
-                let c = WallContact { range_fraction: 0.5, pressure_scale: 50.0, ney: 1, wall, measure };
+                let c = WallContact { range_fraction: 0.5, pressure_scale: 50.0, wall_row: 1.0, wall, measure };
                 let e = gradient_error(&c, &m);
                 assert!(e < 1e-6, "{wall:?} {topology:?} {measure:?} {shape}: {e:e}");
             }
@@ -131,7 +131,7 @@ fn the_sum_is_the_gradient_of_the_total_energy() {
     let all = MembraneForces {
         elastic: Elastic { law: law(Law::Skalak), measure, tension_field: false },
         bending: Some(BendingTerm { bending: Bending { modulus: 1e-9, curvature0: 1.0 / 0.9e-3 }, measure }),
-        contact: Some(WallContact { range_fraction: 0.5, pressure_scale: 50.0, ney: 2, wall, measure }),
+        contact: Some(WallContact { range_fraction: 0.5, pressure_scale: 50.0, wall_row: 0.5, wall, measure }),
     };
     let g = all.forces(m);
     let fd = fd_gradient(m, &|q| all.energy(q).unwrap());
