@@ -492,6 +492,7 @@ fn advance(
     let mut g_old = Vec::new();
     if let Some(c) = capsule.as_deref() {
         locs = coupling::locate_all(locator, &c.membrane.points)?;
+        c.set_fluid_viscosity(solver.snes.problem_mut());
         if c.is_stiff() {
             g_old = c.point_forces();
             if let Some((l, g)) = extrapolated_configuration(locator, solver, c, dt) {

@@ -67,6 +67,8 @@ pub struct CapsuleParams {
     pub tension_field: bool,
     /// Bending modulus E_b = k_b/(Gs a²) (0: none; see `membrane::bending`).
     pub bending: f64,
+    /// λ = μ_in/μ_out (1: the same liquid inside; see `ib::viscosity`).
+    pub viscosity_ratio: f64,
 }
 
 impl CapsuleParams {
@@ -173,6 +175,9 @@ pub struct Numerics {
     /// `numerics.reject_displacement`: an adaptive run retries a step in which a membrane point
     /// moved farther than this many element sizes.
     pub reject_displacement: f64,
+    /// `numerics.viscosity_interface`: half-width of the smoothed viscosity interface of a
+    /// capsule with λ ≠ 1, in element sizes (0: sharp at the quadrature points).
+    pub viscosity_interface: f64,
     /// `numerics.implicit_tolerance`, `numerics.implicit_max_iterations`,
     /// `numerics.implicit_krylov_rtol`: the implicit coupling's Newton–Krylov solve.
     #[serde(flatten)]
@@ -197,6 +202,7 @@ impl Default for Numerics {
             error_dt_floor: 1.0 / 16.0,
             semi_implicit_reach: 16.0,
             reject_displacement: 2.0,
+            viscosity_interface: 1.0,
             implicit: ImplicitSettings::default(),
         }
     }
@@ -209,6 +215,12 @@ impl Case {
             Scene::ShearBox => self.speed * self.length / 2.0,
             _ => self.speed,
         }
+    }
+    /// The viscosity the membrane sees, ½ (μ_in + μ_out) = ½ (1 + λ) μ (μ itself without a
+    /// capsule or at λ = 1): the scale of the explicit-coupling estimate and of the model
+    /// mobility of the semi-implicit and implicit updates.
+    pub fn membrane_viscosity(&self) -> f64 {
+        self.capsule.as_ref().map_or(self.viscosity, |c| 0.5 * (1.0 + c.viscosity_ratio) * self.viscosity)
     }
     /// Minimum half height H0 = β Hs (m).
     pub fn throat_half_height(&self) -> f64 {
@@ -437,6 +449,12 @@ pub fn validate(file: CaseFile) -> Result<Case> {
     if let Some(c) = &file.capsule {
         case.capsule = Some(validate_capsule(&case, c)?);
     }
+    let explicit_refresh = file.solver.as_ref().and_then(|s| s.refresh_after).is_some();
+    if case.capsule.as_ref().is_some_and(|c| c.viscosity_ratio != 1.0) && !explicit_refresh {
+        // the kept Jacobian holds the viscosity of an earlier configuration: its chord
+        // iterations converge more slowly, and a refactorisation costs about nine of them
+        case.refresh_after = VISCOSITY_RATIO_REFRESH_AFTER;
+    }
     validate_time_policy(&mut case, file.time.as_ref())?;
     Ok(case)
 }
@@ -570,6 +588,10 @@ struct SolverPolicy {
     tolerance: f64,
     step_tolerance: f64,
 }
+
+/// The default of `solver.refresh_after` with a capsule of λ ≠ 1 (the cheapest of 3, 5 and 8
+/// on the coarse constricted channel at λ = 5, docs/performance.md).
+pub const VISCOSITY_RATIO_REFRESH_AFTER: usize = 5;
 
 fn validate_solver(s: Option<&schema::SolverSection>) -> Result<SolverPolicy> {
     let reuse_jacobian = s.as_ref().and_then(|s| s.reuse_jacobian).unwrap_or(true);
@@ -724,6 +746,11 @@ fn validate_numerics(n: &schema::NumericsSection) -> Result<Numerics> {
         error_dt_floor: real("error_dt_floor", n.error_dt_floor, d.error_dt_floor, 0.0, 1.0)?,
         semi_implicit_reach: real("semi_implicit_reach", n.semi_implicit_reach, d.semi_implicit_reach, 0.0, 1e6)?,
         reject_displacement: real("reject_displacement", n.reject_displacement, d.reject_displacement, 0.0, 1e6)?,
+        viscosity_interface: match n.viscosity_interface {
+            None => d.viscosity_interface,
+            Some(w) if (0.0..=4.0).contains(&w) => w,
+            Some(w) => return input(format!("numerics.viscosity_interface = {w}: half-width of the smoothed viscosity interface in element sizes; allowed 0 (sharp) ..= 4")),
+        },
         implicit: ImplicitSettings {
             tolerance: real("implicit_tolerance", n.implicit_tolerance, d.implicit.tolerance, 0.0, 1.0)?,
             max_iterations: count("implicit_max_iterations", n.implicit_max_iterations, d.implicit.max_iterations, 1, 1000)?,
@@ -905,6 +932,15 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
             ))
         }
     };
+    let viscosity_ratio = match c.viscosity_ratio {
+        None => 1.0,
+        Some(v) if (0.01..=100.0).contains(&v) => v,
+        Some(v) => {
+            return input(format!(
+                "capsule.viscosity_ratio = {v}: λ = μ_in/μ_out, the inner over the outer viscosity; allowed 0.01 ..= 100"
+            ))
+        }
+    };
     let center = validate_center(case, c, radius)?;
     let rule = default_points(case, radius, center);
     let points = points.unwrap_or(rule);
@@ -922,6 +958,7 @@ fn validate_capsule(case: &Case, c: &schema::CapsuleSection) -> Result<CapsulePa
         wall_contact,
         tension_field: c.tension_field.unwrap_or(false),
         bending,
+        viscosity_ratio,
     })
 }
 

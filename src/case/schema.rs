@@ -122,6 +122,9 @@ pub struct CapsuleSection {
     /// Range of the wall repulsion as a fraction of the radial element size (0 = off).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wall_contact: Option<f64>,
+    /// λ = μ_in/μ_out, the inner liquid's viscosity over the outer one's (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viscosity_ratio: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -290,4 +293,8 @@ pub struct NumericsSection {
     /// (default 1e-3; PETSc options `-membrane_ksp_*`, `-membrane_snes_*` override).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub implicit_krylov_rtol: Option<f64>,
+    /// With `capsule.viscosity_ratio` ≠ 1: half-width of the smoothed viscosity interface in
+    /// element sizes (default 1; 0 = sharp at the quadrature points).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viscosity_interface: Option<f64>,
 }

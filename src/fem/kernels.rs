@@ -41,6 +41,10 @@ pub struct ElementInput<'a> {
     /// Body force per unit volume at each quadrature point of the `ElementGeometry`
     /// (length = number of quadrature points); `None` for no body force.
     pub body_force: Option<&'a [[f64; 2]]>,
+    /// Viscosity μ(x_q) at each quadrature point of the `ElementGeometry` (a capsule whose
+    /// inner liquid differs, a variable-viscosity verification); `None`: `FluidParams::viscosity`
+    /// everywhere, with the arithmetic of a constant-viscosity run.
+    pub viscosity: Option<&'a [f64]>,
 }
 
 /// Velocity `u = Σ_k u_k φ_k` at a point with basis values `phi` (eq. 4-4).
@@ -86,6 +90,8 @@ pub fn eval_pressure(chi: &[f64; 3], p: &[f64; 3]) -> f64 {
 ///          + δ_{c,r} ∫ (2μ v/r − p) φ_k / r dΩ'             (axisymmetric hoop term τθθ W_r / r)
 /// ```
 /// and continuity row `m`: `R_{18+m} = ∫ (∂_x u + ∂_y v [+ v/r]) χ_m dΩ'`.
+/// μ is `FluidParams::viscosity`, or μ(x_q) of `ElementInput::viscosity` at each quadrature
+/// point (μ_out (1 + (λ − 1) H) with a capsule of viscosity ratio λ).
 /// Boundary tractions are not included (see [`outlet_residual`], [`traction_residual`]).
 pub fn ns_residual(g: &ElementGeometry, prm: &FluidParams, inp: &ElementInput) -> ElementVector {
     ns_kernel::<true, false>(g, prm, inp).0
@@ -131,6 +137,9 @@ fn ns_kernel<const RES: bool, const JAC: bool>(
     if let Some(f) = inp.body_force {
         debug_assert_eq!(f.len(), nq, "body_force: one value per quadrature point");
     }
+    if let Some(m) = inp.viscosity {
+        debug_assert_eq!(m.len(), nq, "viscosity: one value per quadrature point");
+    }
     let u = inp.u;
 
     for q in 0..nq {
@@ -148,7 +157,8 @@ fn ns_kernel<const RES: bool, const JAC: bool>(
             None => 0.0,
         };
 
-        let pt = QuadPoint { w, phi, gr, chi, uq, gu, inv_r, mt, q };
+        let mu = inp.viscosity.map_or(prm.viscosity, |m| m[q]);
+        let pt = QuadPoint { w, phi, gr, chi, uq, gu, inv_r, mt, mu, q };
         if RES {
             residual_at(&pt, prm, inp, axi, &mut res);
         }
@@ -171,14 +181,16 @@ struct QuadPoint<'a> {
     inv_r: f64,
     /// ρ/Δt, 0 for a steady solve.
     mt: f64,
+    /// μ at this point.
+    mu: f64,
     q: usize,
 }
 
 /// One quadrature point's contribution to the residual of eq. 4-4 (weak momentum and
 /// continuity, stress form; the hoop terms in axisymmetric scenes).
 fn residual_at(pt: &QuadPoint, prm: &FluidParams, inp: &ElementInput, axi: bool, res: &mut ElementVector) {
-    let QuadPoint { w, phi, gr, chi, uq, gu, inv_r, mt, q } = *pt;
-    let (rho, mu) = (prm.density, prm.viscosity);
+    let QuadPoint { w, phi, gr, chi, uq, gu, inv_r, mt, mu, q } = *pt;
+    let rho = prm.density;
     let p = eval_pressure(chi, inp.p);
     // a[c]: everything multiplying φ_k; s[c][d]: everything multiplying ∂_d φ_k.
     let mut a = [0.0; 2];
@@ -221,8 +233,8 @@ fn residual_at(pt: &QuadPoint, prm: &FluidParams, inp: &ElementInput, axi: bool,
 
 /// One quadrature point's contribution to the Jacobian of [`residual_at`].
 fn jacobian_at(pt: &QuadPoint, prm: &FluidParams, axi: bool, jac: &mut ElementMatrix) {
-    let QuadPoint { w, phi, gr, chi, uq, gu, inv_r, mt, .. } = *pt;
-    let (rho, mu) = (prm.density, prm.viscosity);
+    let QuadPoint { w, phi, gr, chi, uq, gu, inv_r, mt, mu, .. } = *pt;
+    let rho = prm.density;
     let hoop = 2.0 * mu * inv_r * inv_r; // 0 in planar
     for l in 0..9 {
         // convective transport of φ_l: u·∇φ_l
@@ -428,7 +440,12 @@ mod tests {
             let p = [cs.pscale * rng.next(), cs.pscale * rng.next(), cs.pscale * rng.next()];
             let fscale = cs.pscale / (cs.coords[8][0] - cs.coords[0][0]);
             let bf: Vec<[f64; 2]> = (0..9).map(|_| [fscale * rng.next(), fscale * rng.next()]).collect();
-            for &(inertia, time) in &[(true, true), (false, false), (true, false), (false, true)] {
+            // a viscosity varying between the quadrature points (a capsule's interface)
+            let varying: Vec<f64> = (0..g.n_points()).map(|_| cs.mu * (3.0 + 2.0 * rng.next())).collect();
+            for (&(inertia, time), mu_q) in [(true, true), (false, false), (true, false), (false, true)]
+                .iter()
+                .zip([None, None, Some(varying.clone()), Some(varying.clone())])
+            {
                 let prm = FluidParams { density: cs.rho, viscosity: cs.mu, inertia };
                 let mk = |u: &'_ [[f64; 2]; 9], p: &'_ [f64; 3]| -> ElementVector {
                     let inp = ElementInput {
@@ -436,6 +453,7 @@ mod tests {
                         p,
                         time: if time { Some(TimeTerm { inv_dt: cs.inv_dt, u_old: &uo }) } else { None },
                         body_force: Some(&bf),
+                        viscosity: mu_q.as_deref(),
                     };
                     ns_residual(&g, &prm, &inp)
                 };
@@ -444,6 +462,7 @@ mod tests {
                     p: &p,
                     time: if time { Some(TimeTerm { inv_dt: cs.inv_dt, u_old: &uo }) } else { None },
                     body_force: Some(&bf),
+                    viscosity: mu_q.as_deref(),
                 };
                 let j = ns_jacobian(&g, &prm, &inp);
                 let x0 = pack(&u, &p);
@@ -467,6 +486,26 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// A per-point viscosity equal to the constant one gives the same residual and Jacobian,
+    /// bit for bit, as no per-point viscosity.
+    #[test]
+    fn constant_point_viscosity_is_bit_identical() {
+        let rule = TensorRule::gauss(3);
+        let mut rng = Rng(77);
+        for cs in cases() {
+            let g = ElementGeometry::new(&cs.coords, &rule, cs.geom);
+            let u: [[f64; 2]; 9] = std::array::from_fn(|_| [cs.uscale * rng.next(), cs.uscale * rng.next()]);
+            let p = [cs.pscale * rng.next(), cs.pscale * rng.next(), cs.pscale * rng.next()];
+            let prm = FluidParams { density: cs.rho, viscosity: cs.mu, inertia: true };
+            let mu_q = vec![cs.mu; g.n_points()];
+            let with = |viscosity| ElementInput { u: &u, p: &p, time: Some(TimeTerm { inv_dt: cs.inv_dt, u_old: &u }), body_force: None, viscosity };
+            let (r0, j0) = ns_residual_jacobian(&g, &prm, &with(None));
+            let (r1, j1) = ns_residual_jacobian(&g, &prm, &with(Some(&mu_q)));
+            assert_eq!(r0, r1, "{}", cs.name);
+            assert_eq!(j0, j1, "{}", cs.name);
         }
     }
 
@@ -524,13 +563,13 @@ mod tests {
             // planar: any constant velocity
             let g = ElementGeometry::new(&coords, &rule, Geometry::Planar);
             let u = [[0.7, -0.3]; 9];
-            let inp = ElementInput { u: &u, p: &[0.0; 3], time: None, body_force: None };
+            let inp = ElementInput { u: &u, p: &[0.0; 3], time: None, body_force: None, viscosity: None };
             let r = ns_residual(&g, &prm, &inp);
             assert!(r.norm() < 1e-14, "planar {}", r.norm());
             // axisymmetric: translation along the axis only (v = 0)
             let g = ElementGeometry::new(&coords, &rule, Geometry::Axisymmetric);
             let u = [[0.7, 0.0]; 9];
-            let inp = ElementInput { u: &u, p: &[0.0; 3], time: None, body_force: None };
+            let inp = ElementInput { u: &u, p: &[0.0; 3], time: None, body_force: None, viscosity: None };
             let r = ns_residual(&g, &prm, &inp);
             assert!(r.norm() < 1e-14, "axi {}", r.norm());
             // a distorted element too
@@ -553,7 +592,7 @@ mod tests {
             for k in 0..9 {
                 u[k] = [c[k][1], c[k][0]];
             }
-            let inp = ElementInput { u: &u, p: &[0.0; 3], time: None, body_force: None };
+            let inp = ElementInput { u: &u, p: &[0.0; 3], time: None, body_force: None, viscosity: None };
             let r = ns_residual(&g, &prm, &inp);
             for m in 18..21 {
                 assert!(r[m].abs() < 1e-14, "planar cont {m}: {}", r[m]);
@@ -563,7 +602,7 @@ mod tests {
             for k in 0..9 {
                 u[k] = [-2.0 * c[k][0], c[k][1]];
             }
-            let inp = ElementInput { u: &u, p: &[0.0; 3], time: None, body_force: None };
+            let inp = ElementInput { u: &u, p: &[0.0; 3], time: None, body_force: None, viscosity: None };
             let r = ns_residual(&g, &prm, &inp);
             for m in 18..21 {
                 assert!(r[m].abs() < 1e-14, "axi cont {m}: {}", r[m]);
@@ -572,7 +611,7 @@ mod tests {
             for k in 0..9 {
                 u[k] = [c[k][0], 0.0];
             }
-            let inp = ElementInput { u: &u, p: &[0.0; 3], time: None, body_force: None };
+            let inp = ElementInput { u: &u, p: &[0.0; 3], time: None, body_force: None, viscosity: None };
             let r = ns_residual(&g, &prm, &inp);
             let vol: f64 = g.weight.iter().sum();
             assert!((r[18] - vol).abs() < 1e-13);
@@ -621,6 +660,7 @@ mod tests {
                             p: &p,
                             time: Some(TimeTerm { inv_dt: 10.0, u_old: &u }),
                             body_force: Some(&bf),
+                            viscosity: None,
                         };
                         let mut r = ns_residual(&g, &prm, &inp);
                         if i == nex - 1 {

@@ -26,6 +26,11 @@ pub struct ElementData {
     pub geom: ElementGeometry,
     /// Body force per quadrature point (manufactured solutions; the capsule adds its own).
     pub body_force: Option<Vec<[f64; 2]>>,
+    /// Viscosity per quadrature point where it is not `FluidParams::viscosity` (inside or near
+    /// a capsule of viscosity ratio λ ≠ 1, a variable-viscosity verification); `None` elsewhere.
+    pub viscosity: Option<Vec<f64>>,
+    /// Element size √(area of the corner quadrilateral) (m): the unit of the interface width.
+    pub size: f64,
     /// Natural edges of this element, with the prescribed traction per point if any.
     pub edges: Vec<(EdgeGeometry, Option<Vec<[f64; 2]>>)>,
 }
@@ -119,8 +124,10 @@ impl FluidProblem {
                     local: dofs.map(|g| layout.local_index(g)),
                     rows: dofs.map(|g| if is_dirichlet(g) { -1 } else { g as i32 }),
                     cols: dofs.map(|g| g as i32),
+                    size: corner_area(&coords).sqrt(),
                     geom,
                     body_force: bf,
+                    viscosity: None,
                     edges,
                 });
             }
@@ -236,6 +243,19 @@ impl FluidProblem {
         })
     }
 
+    /// Set the viscosity of every owned element: `f(element)` gives μ at its quadrature points,
+    /// or `None` for `FluidParams::viscosity` throughout. The kept Jacobian stays as it is: it
+    /// becomes the chord operator of the next Newton solve until the refresh policy renews it.
+    /// Returns the number of elements with their own viscosity.
+    pub fn set_viscosity(&mut self, mut f: impl FnMut(&ElementData) -> Option<Vec<f64>>) -> usize {
+        let mut count = 0;
+        for e in self.elements.iter_mut() {
+            e.viscosity = f(e);
+            count += e.viscosity.is_some() as usize;
+        }
+        count
+    }
+
     /// Set the previous time level for the backward-Euler term.
     pub fn set_old_state(&mut self, x: &Vector) -> crate::petsc::Result<()> {
         self.u_old.copy_from(x)?;
@@ -259,6 +279,7 @@ impl FluidProblem {
                             p: &p,
                             time: inv_dt.map(|inv_dt| TimeTerm { inv_dt, u_old: &uo }),
                             body_force: el.body_force.as_deref(),
+                            viscosity: el.viscosity.as_deref(),
                         };
                         let mut r = kernels::ns_residual(&el.geom, &params, &inp);
                         for (eg, t) in &el.edges {
@@ -313,6 +334,7 @@ impl FluidProblem {
                     p: &p,
                     time: inv_dt.map(|inv_dt| TimeTerm { inv_dt, u_old: &uo }),
                     body_force: None,
+                    viscosity: el.viscosity.as_deref(),
                 };
                 let mut m = kernels::ns_jacobian(&el.geom, &params, &inp);
                 for (eg, t) in &el.edges {
@@ -350,6 +372,13 @@ impl FluidProblem {
         }
         j.assemble()
     }
+}
+
+/// Area of the quadrilateral of an element's corner nodes 0, 2, 8, 6 (shoelace formula).
+fn corner_area(c: &[[f64; 2]; 9]) -> f64 {
+    let q = [c[0], c[2], c[8], c[6]];
+    let twice: f64 = (0..4).map(|k| q[k][0] * q[(k + 1) % 4][1] - q[(k + 1) % 4][0] * q[k][1]).sum();
+    0.5 * twice.abs()
 }
 
 /// The Dirichlet value of global dof g, if it has one.

@@ -91,6 +91,9 @@ pub struct CapsuleStage {
     pub history: Option<Vec<[f64; 2]>>,
     /// Newton iterations of the semi-implicit update (1: linearly implicit).
     pub membrane_iterations: usize,
+    /// The inner liquid's viscosity ratio and interface width; None for λ = 1 (the fluid's
+    /// viscosity is then never touched).
+    pub viscosity: Option<super::viscosity::ViscosityRatio>,
 }
 
 impl CapsuleStage {
@@ -108,6 +111,7 @@ impl CapsuleStage {
             implicit: Default::default(),
             history: None,
             membrane_iterations: 1,
+            viscosity: None,
         }
     }
 
@@ -129,6 +133,14 @@ impl CapsuleStage {
     /// T2 per segment (Pa; zero in planar scenes).
     pub fn t2(&self) -> Vec<f64> {
         self.t1_t2().iter().map(|t| t.1).collect()
+    }
+
+    /// μ at the fluid's quadrature points from the membrane at its present configuration
+    /// ([`super::viscosity`]); nothing for λ = 1. Returns the elements given their own μ.
+    pub fn set_fluid_viscosity(&self, problem: &mut FluidProblem) -> usize {
+        let Some(vr) = self.viscosity else { return 0 };
+        let poly = super::viscosity::Polygon { points: &self.membrane.points, closed: self.membrane.topology == Topology::Closed };
+        super::viscosity::set_capsule_viscosity(problem, &poly, vr)
     }
 
     /// The point forces G = ∂W/∂X of every term (eq. 4-8 / 4-15, bending, wall contact).

@@ -12,6 +12,7 @@
 pub mod capsule;
 pub mod coupling;
 pub mod implicit;
+pub mod viscosity;
 
 use crate::fem::geometry::inverse_map;
 use crate::fem::q2;

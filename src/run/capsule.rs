@@ -5,6 +5,7 @@ use crate::case::{Case, Scene};
 use crate::error::{Error, Result};
 use crate::fem::geometry::Geometry;
 use crate::ib::capsule::{CapsuleStage, MembraneNumerics};
+use crate::ib::viscosity::ViscosityRatio;
 use crate::membrane::bending::{sphere_pressure, Bending};
 use crate::membrane::contact::WallContact;
 use crate::membrane::forces::{BendingTerm, Elastic, MembraneForces};
@@ -58,6 +59,7 @@ pub fn build_capsule(case: &Case) -> Option<CapsuleStage> {
     stage.coupling = case.membrane_update;
     stage.implicit = case.numerics.implicit;
     stage.membrane_iterations = case.membrane_iterations;
+    stage.viscosity = (c.viscosity_ratio != 1.0).then_some(ViscosityRatio { ratio: c.viscosity_ratio, width: n.viscosity_interface });
     Some(stage)
 }
 

@@ -27,7 +27,7 @@ fn time_control(case: &Case) -> TimeControl {
         adaptive: case.adaptive(),
         regrow_after: case.numerics.regrow_after,
         dt_min: dt * case.numerics.dt_min_fraction,
-        viscosity: case.viscosity,
+        viscosity: case.membrane_viscosity(),
         error: case.error_control,
         max_steps: case.max_steps,
         max_wall: case.max_wall,
@@ -53,7 +53,7 @@ fn fresh_start(petsc: &Petsc, case: &Case, s: &mut Setup, summary: &mut Summary,
     let mut tracker = Tracker::new(dp_c);
     let capsule = build_capsule(case);
     if let Some(c) = capsule.as_ref() {
-        let est = c.stability_limit(case.viscosity);
+        let est = c.stability_limit(case.membrane_viscosity());
         summary.dt_stability_estimate = Some(est);
         if petsc.rank() == 0 && ctl.dt > est && c.coupling == crate::ib::capsule::CouplingScheme::Explicit && c.is_stiff() {
             eprintln!(
