@@ -227,6 +227,24 @@ enum Verify {
         #[arg(last = true)]
         petsc: Vec<String>,
     },
+    /// Variable viscosity: two-layer Poiseuille flow with a viscosity jump (fitted, unfitted
+    /// sharp, unfitted smoothed) and manufactured solutions with a smooth viscosity.
+    Viscosity {
+        /// Mesh levels (two-layer 8·2^k × 4·2^k, manufactured 8·2^k × 2·2^k elements).
+        #[arg(long, default_value_t = 4)]
+        levels: usize,
+        /// λ of the two-layer core.
+        #[arg(long, default_value_t = 5.0)]
+        ratio: f64,
+        /// Half-width of the smoothed interface in element sizes.
+        #[arg(long, default_value_t = 1.0)]
+        width: f64,
+        /// Write the studies as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        #[arg(last = true)]
+        petsc: Vec<String>,
+    },
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -244,6 +262,9 @@ fn main() {
         Some(Command::Verify { what: Verify::Mms { geometry, levels, wall_grading, throat_refinement, throat_width, json, petsc } }) => {
             let grading = Grading { wall_ratio: wall_grading, throat_ratio: throat_refinement, throat_width };
             cmd_mms(geometry, levels, grading, json, &petsc)
+        }
+        Some(Command::Verify { what: Verify::Viscosity { levels, ratio, width, json, petsc } }) => {
+            cmd_viscosity(levels, ratio, width, json, &petsc)
         }
         Some(Command::Laws { poisson }) => cmd_laws(poisson),
         Some(Command::Bench { mesh, steps, dt, repeats, json, petsc }) => {
@@ -517,6 +538,34 @@ fn cmd_mms(geometry: GeometryArg, levels: usize, grading: Grading, json: Option<
             print!("{}", verify::mms::table(&lv));
             if let Some(p) = &json {
                 capflow::output::write_json_atomic(p, &verify::mms::to_json(&lv))
+                    .map_err(|e| Error::Input(format!("--json {}: {}", p.display(), e.0)))?;
+            }
+        }
+        Ok(())
+    })
+}
+
+fn cmd_viscosity(levels: usize, ratio: f64, width: f64, json: Option<PathBuf>, petsc_opts: &[String]) -> i32 {
+    let early = if !(2..=6).contains(&levels) {
+        Some(Error::Input(format!("--levels {levels}: allowed 2..=6")))
+    } else if !(0.01..=100.0).contains(&ratio) {
+        Some(Error::Input(format!("--ratio {ratio}: λ = μ_in/μ_out; allowed 0.01 ..= 100")))
+    } else if !(0.0..=4.0).contains(&width) {
+        Some(Error::Input(format!("--width {width}: half-width in element sizes; allowed 0 ..= 4")))
+    } else {
+        None
+    };
+    with_petsc(petsc_opts, "", early, |petsc| {
+        let studies = verify::viscous::all(petsc, levels, ratio, width)?;
+        if petsc.rank() == 0 {
+            for (_, what, lv) in &studies {
+                println!("{what}:");
+                print!("{}", verify::viscous::table(lv));
+            }
+            if let Some(p) = &json {
+                let v: serde_json::Map<String, serde_json::Value> =
+                    studies.iter().map(|(name, _, lv)| (name.clone(), verify::viscous::to_json(lv))).collect();
+                capflow::output::write_json_atomic(p, &serde_json::Value::Object(v))
                     .map_err(|e| Error::Input(format!("--json {}: {}", p.display(), e.0)))?;
             }
         }

@@ -188,6 +188,9 @@ pub struct Summary {
     pub bending_jump: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wall_contact: Option<f64>,
+    /// λ = μ_in/μ_out of the capsule (`capsule.viscosity_ratio`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub viscosity_ratio: Option<f64>,
     /// Time steps taken and the time reached.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub steps: Option<usize>,

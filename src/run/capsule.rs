@@ -103,4 +103,5 @@ pub fn capsule_summary(case: &Case, c: &CapsuleStage, s: &mut Summary) {
         s.bending_jump = Some(sphere_pressure(&b.bending, a, c.measure));
     }
     s.wall_contact = Some(c.forces.contact.as_ref().map_or(0.0, |w| w.range_fraction));
+    s.viscosity_ratio = Some(c.viscosity.map_or(1.0, |v| v.ratio));
 }

@@ -1,3 +1,4 @@
-//! Verification studies that need their own set-up (manufactured solutions).
+//! Verification studies that need their own set-up (manufactured solutions, variable viscosity).
 
 pub mod mms;
+pub mod viscous;
