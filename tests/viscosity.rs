@@ -92,6 +92,7 @@ fn shear_deformation_falls_with_lambda() {
     }
     eprintln!("λ = 0.2, 1, 5: (D_xy, θ) = {d:?}");
     assert!(d[0].0 > d[1].0 && d[1].0 > d[2].0, "D_xy against λ: {d:?}");
+    assert!(d[0].1 > d[1].1 && d[1].1 > d[2].1, "θ against λ: {d:?}");
 }
 
 /// Out-of-range λ and interface widths exit 2 naming the key, the value and what is allowed.
