@@ -6,12 +6,12 @@ cost (linear solves, dofs, their product, wall time). Writes OUT/study.csv, OUT/
 OUT/study.png (error of f against cost, one line per family and mesh series).
 
     scripts/grading_study.py --out out/grading_study --jobs 2
-    scripts/grading_study.py --out out/grading_study --family channel_hooke_1.63_0.005 --reuse
+    scripts/grading_study.py --out out/grading_study --family capillary_hooke_1.63_0.06 --wall-grading 4 --reuse
 
 Each run is `capflow run BASE --set ...` with the overrides of the family's sweep file
 (sweeps/table_5_1.toml, table_5_3.toml) and the settings the map's point ran with, the mesh
-of its level, no wall-time budget (a budget would make the study depend on the load), and
-`time.max_steps` = 40000. The levels scale nex and ney by h_0/h_k (ratios 1 : 1.5 : 2.25
+of its level, no wall-time budget (a budget would make the study depend on the load), and a
+step budget of 30 000 (channel) or 20 000 (capillary) steps. The levels scale nex and ney by h_0/h_k (ratios 1 : 1.5 : 2.25
 for the channel, 1 : 1.5 : 2 for the capillary); the graded series keeps its grading ratio at
 every level, so its levels refine one smooth map. The order p solves
 (v1 − v2)/(v2 − v3) = (h1^p − h2^p)/(h2^p − h3^p) and R = v3 + (v3 − v2) h3^p/(h2^p − h3^p);
@@ -36,19 +36,19 @@ LEVELS = {
     "channel": [(12, 108), (18, 162), (27, 243)],
     "capillary": [(10, 87), (15, 130), (20, 174)],
 }
+# step budgets: 2-3× what the map's stiffest points took (12 547 channel, 8 456 capillary steps)
+MAX_STEPS = {"channel": 30000, "capillary": 20000}
 SWEEP = {"channel": "sweeps/table_5_1.toml", "capillary": "sweeps/table_5_3.toml"}
 # the settings the map's points ran with beyond the sweep file (data/sweeps/*/sweep.csv, extra_sets)
 MAP_EXTRA = {
     ("capillary", 0.005): ["time.membrane_iterations=3"],
 }
-# the graded series: rows 16× taller at the axis than at the wall
-GRADED = ["mesh.wall_grading=16"]
 
 FAMILIES = {
     f"{scene}_{law}_{abar}_{ca}": dict(scene=scene, law=law, abar=abar, alpha=0.1, ca=ca)
     for scene, law, abar in [("channel", "hooke", 1.63), ("channel", "hooke", 1.86),
                              ("capillary", "hooke", 1.63), ("capillary", "skalak", 1.63)]
-    for ca in [0.005, 0.1]
+    for ca in [0.005, 0.06, 0.1]
 }
 
 
@@ -69,13 +69,13 @@ def run_sets(fam, series, level):
     _, sets = overrides(scene)
     ney, nex = LEVELS[scene][level]
     sets += [f'capsule.law="{fam["law"]}"', f"capsule.radius_ratio={fam['abar']}", f"capsule.preinflation={fam['alpha']}",
-             f"capsule.ca_s={fam['ca']}", f"mesh.nex={nex}", f"mesh.ney={ney}", "time.max_steps=40000",
+             f"capsule.ca_s={fam['ca']}", f"mesh.nex={nex}", f"mesh.ney={ney}", f"time.max_steps={MAX_STEPS[scene]}",
              "output.fields_every=100000"]
     if scene == "channel":
         sets.append("geometry.beta=0.43")
     sets += MAP_EXTRA.get((scene, fam["ca"]), [])
-    if series == "graded":
-        sets += GRADED
+    if series.startswith("graded"):
+        sets.append(f"mesh.wall_grading={series[len('graded'):]}")
     return sets
 
 
@@ -134,7 +134,7 @@ def order_and_richardson(h, v):
 def analyse(rows):
     out = []
     for name in sorted({r["family"] for r in rows}):
-        for series in ("uniform", "graded"):
+        for series in sorted({r["series"] for r in rows if r["family"] == name}):
             lv = sorted((r for r in rows if r["family"] == name and r["series"] == series), key=lambda r: r["level"])
             if len(lv) < 3:
                 out += lv
@@ -173,7 +173,8 @@ def plot(rows, path):
         return
     fig, ax = plt.subplots(figsize=(7.5, 5))
     for name in sorted({r["family"] for r in rows}):
-        for series, style in (("uniform", "o--"), ("graded", "s-")):
+        for series in sorted({r["series"] for r in rows if r["family"] == name}):
+            style = "o--" if series == "uniform" else "s-"
             pts = [(r["work"], r["f_error"]) for r in rows
                    if r["family"] == name and r["series"] == series and r.get("f_error") and r["level"] < 2]
             if pts:
@@ -191,7 +192,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="out/grading_study")
     ap.add_argument("--family", action="append", help=f"one of {', '.join(FAMILIES)} (default: all)")
-    ap.add_argument("--series", action="append", choices=["uniform", "graded"], help="default: both")
+    ap.add_argument("--wall-grading", type=float, action="append",
+                    help="the graded series' mesh.wall_grading (repeatable; default 4)")
+    ap.add_argument("--no-uniform", action="store_true", help="run the graded series only")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--reuse", action="store_true", help="keep runs already in --out")
     a = ap.parse_args()
@@ -199,7 +202,7 @@ def main():
     for n in names:
         if n not in FAMILIES:
             sys.exit(f"grading_study: --family {n}: unknown; allowed {', '.join(FAMILIES)}")
-    series = a.series or ["uniform", "graded"]
+    series = ([] if a.no_uniform else ["uniform"]) + [f"graded{g:g}" for g in (a.wall_grading or [4.0])]
     jobs = [(n, FAMILIES[n], s, k) for n in names for s in series for k in range(3)]
     with ThreadPoolExecutor(max_workers=a.jobs) as pool:
         rows = [r for r in pool.map(lambda j: run_one(*j, a.out, a.reuse), jobs) if r]

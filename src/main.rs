@@ -462,6 +462,16 @@ fn describe(c: &Case) -> String {
     s += &format!("  geometry      {geom}, L = {:.4e} m, half height {:.4e} m, β = {:.4}, H0 = {:.4e} m\n",
         c.length, c.half_height, c.beta, c.throat_half_height());
     s += &format!("  mesh          {} × {} elements ({} nodes)\n", c.nex, c.ney, (2 * c.nex + 1) * (2 * c.ney + 1));
+    if c.grading.is_graded() {
+        let g = &c.grading;
+        s += &format!(
+            "  grading       rows {} to the wall (wall row {:.3e} m at the throat), columns {}× denser at the throat over ±{} L\n",
+            g.wall_ratio,
+            c.wall_element_height(0.5 * c.length),
+            g.throat_ratio,
+            g.throat_width
+        );
+    }
     s += &format!("  fluid         ρ = {} kg/m³, μ = {} Pa s, Re = {:.6}, inertia {}\n", c.density, c.viscosity, c.re, c.inertia);
     match c.scene {
         case::Scene::ShearBox => s += &format!("  shear rate    k = {:.6e} 1/s, V_wall = {:.6e} m/s\n", c.speed, c.velocity_scale()),
