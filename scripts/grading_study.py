@@ -148,16 +148,37 @@ def analyse(rows):
                     r[f"{q}_richardson"] = rich
                     r[f"{q}_error"] = abs(r[q] - rich) / abs(rich) if rich and r[q] is not None else None
             out += lv
+    for name in {r["family"] for r in out}:
+        reference(name, [r for r in out if r["family"] == name])
     return out
+
+
+def reference(name, rows):
+    """The family's reference f: the Richardson value of a graded series, else of the uniform
+    one, else the finest graded run that ended normally; each row's error against it."""
+    graded = [r for r in rows if r["series"] != "uniform"]
+    uniform = [r for r in rows if r["series"] == "uniform"]
+    ref, kind = None, None
+    for series, label in ((graded, "Richardson, graded"), (uniform, "Richardson, uniform")):
+        rich = [r.get("f_richardson") for r in series if r.get("f_richardson")]
+        if rich and ref is None:
+            ref, kind = rich[0], label
+    if ref is None:
+        done = sorted((r for r in graded if not r["failure"] and r["f"]), key=lambda r: r["ney"])
+        if done:
+            ref, kind = done[-1]["f"], f"finest graded run ({done[-1]['ney']}×{done[-1]['nex']})"
+    for r in rows:
+        r["f_reference"], r["f_reference_kind"] = ref, kind
+        r["f_error_reference"] = abs(r["f"] - ref) / ref if ref and r["f"] is not None and r["f"] != ref else None
 
 
 def table(rows):
     fmt = lambda x, f="{:.4g}": "–" if x is None else f.format(x)
-    md = ["| family | mesh | rows × columns | dofs | f | order | error vs R | ΔPmax/ΔPc | film (µm) | wall elements in film | linear solves | work (solves × dofs) | wall (s) | end |",
-          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    md = ["| family | mesh | rows × columns | dofs | f | order | error vs R | error vs reference | ΔPmax/ΔPc | film (µm) | wall elements in film | linear solves | work (solves × dofs) | wall (s) | end |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         md.append(f"| {r['family']} | {r['series']} | {r['ney']}×{r['nex']} | {r['ndofs']} | {fmt(r['f'], '{:.5f}')} | "
-                  f"{fmt(r.get('f_order'), '{:.2f}')} | {fmt(r.get('f_error'), '{:.2%}')} | {fmt(r['dp_peak_ratio'], '{:.4f}')} | "
+                  f"{fmt(r.get('f_order'), '{:.2f}')} | {fmt(r.get('f_error'), '{:.2%}')} | {fmt(r.get('f_error_reference'), '{:.2%}')} | {fmt(r['dp_peak_ratio'], '{:.4f}')} | "
                   f"{fmt(r['film'] and r['film'] * 1e6, '{:.2f}')} | {fmt(r['film_wall_elements'], '{:.1f}')} | {r['linear_solves']} | "
                   f"{fmt(r['work'], '{:.3g}')} | {fmt(r['wall_s'], '{:.0f}')} | {r['failure'] or r['ended']} |")
     return "\n".join(md) + "\n"
@@ -175,13 +196,13 @@ def plot(rows, path):
     for name in sorted({r["family"] for r in rows}):
         for series in sorted({r["series"] for r in rows if r["family"] == name}):
             style = "o--" if series == "uniform" else "s-"
-            pts = [(r["work"], r["f_error"]) for r in rows
-                   if r["family"] == name and r["series"] == series and r.get("f_error") and r["level"] < 2]
+            pts = [(r["work"], r["f_error_reference"]) for r in rows
+                   if r["family"] == name and r["series"] == series and r.get("f_error_reference")]
             if pts:
                 ax.loglog([p[0] for p in pts], [p[1] for p in pts], style, label=f"{name} {series}")
     ax.axhline(0.02, color="grey", lw=0.8)
     ax.set_xlabel("work of the run: linear solves × dofs")
-    ax.set_ylabel("relative error of f against its Richardson value")
+    ax.set_ylabel("relative error of f against the family's reference")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -212,7 +233,8 @@ def main():
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
-    text = table(rows)
+    text = table(rows) + "\nReferences: " + "; ".join(
+        sorted({f"{r['family']}: f = {r['f_reference']:.5f} ({r['f_reference_kind']})" for r in rows if r.get("f_reference")})) + "\n"
     with open(os.path.join(a.out, "study.md"), "w") as f:
         f.write(text)
     print(text)

@@ -64,14 +64,15 @@ fn static_capsule_laplace_jump_on_a_graded_mesh() {
     }
 }
 
-/// The coarse constricted channel with a capsule on the graded mesh, to t = 0.3 s (into the
-/// throat): 2 ranks equal serial in every column.
+/// The graded coarse channel (`cases/constricted_channel_graded_coarse.toml`) with its capsule,
+/// to t = 0.3 s (into the throat): 2 ranks equal serial in every column.
 #[test]
 fn graded_channel_with_a_capsule_on_two_ranks_equals_serial() {
-    let args = [GRADED.as_slice(), &["--set", "time.t_end=0.3"]].concat();
-    let (d1, s1) = run_case("constricted_channel_coarse.toml", 1, "graded_channel_np1", &args);
-    let (d2, s2) = run_case("constricted_channel_coarse.toml", 2, "graded_channel_np2", &args);
+    let args = ["--set", "time.t_end=0.3"];
+    let (d1, s1) = run_case("constricted_channel_graded_coarse.toml", 1, "graded_channel_np1", &args);
+    let (d2, s2) = run_case("constricted_channel_graded_coarse.toml", 2, "graded_channel_np2", &args);
     assert_eq!(s1["failure_kind"], serde_json::Value::Null, "{s1}");
+    assert_eq!(num(&s1, "wall_grading"), 4.0);
     let columns = [("dp", 1e-2), ("x_cg", 1e-3), ("u_cg", 1e-4), ("area_or_volume", 0.0), ("h_min", 1e-5), ("t1_max", 1e-2)];
     assert_columns_equal(&d1, &d2, &columns, 1e-6);
     assert_eq!(s1["steps"], s2["steps"]);
