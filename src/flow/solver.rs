@@ -1,12 +1,14 @@
 //! Steady solve and backward-Euler stepping with the linear-extrapolation predictor (eq. 4-16),
 //! Newton by PETSc SNES, LU by MUMPS unless the options database says otherwise.
 //!
-//! With `-pc_type fieldsplit` the PC gets the velocity and pressure dofs as the splits `u` and
-//! `p` and the pressure mass matrix M_p/μ ([`crate::fem::mass`]) as the preconditioning
-//! matrix of the Schur complement, so e.g.
+//! With `-pc_type fieldsplit` the PC gets the velocity and pressure dofs as the splits `u`
+//! (block size 2, the near-null space of [`velocity_near_null_space`] composed on it) and `p`
+//! (block size 3), and the pressure mass matrix M_p/μ ([`crate::fem::mass`], 3×3 element
+//! blocks) as the preconditioning matrix of the Schur complement, so e.g.
 //! `-ksp_type fgmres -pc_type fieldsplit -pc_fieldsplit_type schur
-//! -pc_fieldsplit_schur_fact_type full -fieldsplit_u_pc_type hypre
-//! -fieldsplit_u_pc_hypre_type boomeramg -fieldsplit_p_pc_type jacobi` runs without MUMPS.
+//! -pc_fieldsplit_schur_fact_type upper -fieldsplit_u_ksp_type preonly -fieldsplit_u_pc_type hypre
+//! -fieldsplit_u_pc_hypre_type boomeramg -fieldsplit_p_ksp_type preonly
+//! -fieldsplit_p_pc_type pbjacobi` runs without MUMPS.
 
 use super::bc::BoundaryConditions;
 use super::problem::FluidProblem;
@@ -15,7 +17,7 @@ use crate::fem::geometry::Geometry;
 use crate::fem::kernels::FluidParams;
 use crate::mesh::{DofLayout, StructuredMesh};
 use crate::fem::mass::pressure_mass;
-use crate::petsc::{IndexSet, Matrix, Petsc, Snes, SolveReport, Vector};
+use crate::petsc::{IndexSet, Matrix, NullSpace, Petsc, Snes, SolveReport, Vector};
 use mpi::topology::SimpleCommunicator;
 use std::time::Instant;
 
@@ -92,13 +94,14 @@ fn velocity_count_and_pressure_start(layout: &DofLayout) -> (usize, usize) {
 }
 
 /// M_p/μ over this rank's elements (one 3×3 block each, [`pressure_mass`]), rows and
-/// columns in the pressure-only numbering of the `p` split.
+/// columns in the pressure-only numbering of the `p` split, block size 3 (an element's
+/// pressure dofs), so `-fieldsplit_p_pc_type pbjacobi` applies its exact inverse.
 fn pressure_mass_matrix(comm: &SimpleCommunicator, problem: &FluidProblem) -> Result<Matrix> {
     let layout = &problem.layout;
     let (nu, p_start) = velocity_count_and_pressure_start(layout);
     let np = layout.n_owned() - nu;
     let p_first = layout.offset[layout.rank] + nu;
-    let mut mp = Matrix::new_aij(comm, np, &vec![3; np], &vec![0; np])?;
+    let mut mp = Matrix::new_aij_blocked(comm, np, 3, &vec![3; np], &vec![0; np])?;
     let inv_mu = 1.0 / problem.params.viscosity;
     for e in &problem.elements {
         let m = pressure_mass(&e.geom);
@@ -110,19 +113,51 @@ fn pressure_mass_matrix(comm: &SimpleCommunicator, problem: &FluidProblem) -> Re
     Ok(mp)
 }
 
-/// If the options database chose `-pc_type fieldsplit`: the splits `u` (velocity dofs) and
-/// `p` (pressure dofs) and M_p/μ as the Schur-complement preconditioning matrix
-/// (`PC_FIELDSPLIT_SCHUR_PRE_USER`; the options can still choose another). Returns whether
-/// the PC is a fieldsplit.
-fn configure_fieldsplit(comm: &SimpleCommunicator, snes: &mut Snes<FluidProblem>) -> Result<bool> {
+/// The near-null space of the velocity block for AMG, over this rank's velocity dofs (node
+/// by node, x then y): the rigid-body modes of the nodes (two translations and the rotation)
+/// in planar scenes, the two translations in axisymmetric ones (a rotation of the (z, r)
+/// half-plane is no motion of the axisymmetric fluid).
+fn velocity_near_null_space(comm: &SimpleCommunicator, mesh: &StructuredMesh, problem: &FluidProblem) -> Result<NullSpace> {
+    let layout = &problem.layout;
+    let (nu, _) = velocity_count_and_pressure_start(layout);
+    let (c0, c1) = layout.node_cols[layout.rank];
+    if problem.geometry == Geometry::Planar {
+        let mut coords = Vector::new_mpi(comm, nu)?;
+        coords.set_block_size(2)?;
+        coords.write(|a| {
+            let nodes = (c0..c1).flat_map(|i| (0..mesh.nodes_per_column()).map(move |j| (i, j)));
+            for (k, (i, j)) in nodes.enumerate() {
+                a[2 * k..2 * k + 2].copy_from_slice(&mesh.nodes[mesh.node_index(i, j)]);
+            }
+        })?;
+        return Ok(NullSpace::rigid_body(&coords)?);
+    }
+    let scale = 1.0 / ((layout.nex * 2 + 1) as f64 * mesh.nodes_per_column() as f64).sqrt();
+    let mut modes = Vec::with_capacity(2);
+    for c in 0..2 {
+        let mut v = Vector::new_mpi(comm, nu)?;
+        v.write(|a| a.iter_mut().enumerate().for_each(|(k, x)| *x = if k % 2 == c { scale } else { 0.0 }))?;
+        modes.push(v);
+    }
+    Ok(NullSpace::from_vectors(comm, &modes)?)
+}
+
+/// If the options database chose `-pc_type fieldsplit`: the splits `u` (velocity dofs, block
+/// size 2, [`velocity_near_null_space`] composed on it) and `p` (pressure dofs, block size 3)
+/// and M_p/μ as the Schur-complement preconditioning matrix (`PC_FIELDSPLIT_SCHUR_PRE_USER`;
+/// the options can still choose another). Returns whether the PC is a fieldsplit.
+fn configure_fieldsplit(comm: &SimpleCommunicator, mesh: &StructuredMesh, snes: &mut Snes<FluidProblem>) -> Result<bool> {
     if snes.pc_type()? != "fieldsplit" {
         return Ok(false);
     }
     let layout = &snes.problem().layout;
     let (nu, _) = velocity_count_and_pressure_start(layout);
     let first = layout.offset[layout.rank];
-    let u = IndexSet::stride(comm, nu, first, 1)?;
-    let p = IndexSet::stride(comm, layout.n_owned() - nu, first + nu, 1)?;
+    let mut u = IndexSet::stride(comm, nu, first, 1)?;
+    u.set_block_size(2)?;
+    u.compose_near_null_space(&velocity_near_null_space(comm, mesh, snes.problem())?)?;
+    let mut p = IndexSet::stride(comm, layout.n_owned() - nu, first + nu, 1)?;
+    p.set_block_size(3)?;
     let mp = pressure_mass_matrix(comm, snes.problem())?;
     Ok(snes.set_fieldsplit(&[("u", &u), ("p", &p)], Some(&mp))?)
 }
@@ -159,7 +194,7 @@ impl FlowSolver {
         let atol_step = (opts.step_tolerance * reference_norm).max(floor);
         snes.set_tolerances(atol_steady, 1e-12, 1e-10, 50)?;
         snes.set_from_options()?;
-        configure_fieldsplit(comm, &mut snes)?;
+        configure_fieldsplit(comm, mesh, &mut snes)?;
         let atol = if petsc.has_option("-snes_atol") { None } else { Some((atol_steady, atol_step)) };
         let x_prev = x.duplicate()?;
         let work = x.duplicate()?;

@@ -32,6 +32,13 @@ impl Matrix {
     /// `o_nnz[i]` in the off-diagonal block of owned row `i`. Any entry outside the
     /// preallocation is an error (`MAT_NEW_NONZERO_ALLOCATION_ERR`).
     pub fn new_aij(comm: &SimpleCommunicator, n_local: usize, d_nnz: &[i32], o_nnz: &[i32]) -> Result<Matrix> {
+        Matrix::new_aij_blocked(comm, n_local, 1, d_nnz, o_nnz)
+    }
+
+    /// As [`Matrix::new_aij`], with block size `bs` (`MatSetBlockSize`: `n_local` and this
+    /// rank's first row are multiples of `bs`), so that point-block preconditioners
+    /// (`PCPBJACOBI`) and AMG see `bs` unknowns per point.
+    pub fn new_aij_blocked(comm: &SimpleCommunicator, n_local: usize, bs: usize, d_nnz: &[i32], o_nnz: &[i32]) -> Result<Matrix> {
         if d_nnz.len() != n_local || o_nnz.len() != n_local {
             return err(
                 ERR_ARG_SIZ,
@@ -53,6 +60,7 @@ impl Matrix {
         unsafe {
             check(sys::MatSetSizes(m, n, n, PETSC_DECIDE, PETSC_DECIDE))?;
             check(sys::MatSetType(m, c"aij".as_ptr()))?;
+            check(sys::MatSetBlockSize(m, to_int(bs)?))?;
             check(sys::MatSeqAIJSetPreallocation(m, 0, total.as_ptr()))?;
             check(sys::MatMPIAIJSetPreallocation(m, 0, d_nnz.as_ptr(), 0, o_nnz.as_ptr()))?;
             check(sys::MatSetOption(

@@ -58,6 +58,13 @@ impl Vector {
         Ok(Vector::owned(v))
     }
 
+    /// `VecSetBlockSize`: `bs` entries per point (e.g. the coordinates of
+    /// [`super::NullSpace::rigid_body`]); the local size must be a multiple of `bs`.
+    pub fn set_block_size(&mut self, bs: usize) -> Result<()> {
+        // SAFETY: valid vector; PETSc checks the sizes.
+        check(unsafe { sys::VecSetBlockSize(self.raw, to_int(bs)?) })
+    }
+
     /// Ghosted vector (`VecCreateGhost`): `n_local` owned entries plus `ghosts`
     /// (global indices owned by other ranks), stored after the owned ones in the local form.
     pub fn new_ghosted(comm: &SimpleCommunicator, n_local: usize, ghosts: &[i32]) -> Result<Vector> {
