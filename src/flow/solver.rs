@@ -132,7 +132,7 @@ fn velocity_near_null_space(comm: &SimpleCommunicator, mesh: &StructuredMesh, pr
         })?;
         return Ok(NullSpace::rigid_body(&coords)?);
     }
-    let scale = 1.0 / ((layout.nex * 2 + 1) as f64 * mesh.nodes_per_column() as f64).sqrt();
+    let scale = 1.0 / ((mesh.node_columns() * mesh.nodes_per_column()) as f64).sqrt();
     let mut modes = Vec::with_capacity(2);
     for c in 0..2 {
         let mut v = Vector::new_mpi(comm, nu)?;
