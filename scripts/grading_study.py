@@ -79,10 +79,10 @@ def run_sets(fam, series, level):
     return sets
 
 
-def run_one(name, fam, series, level, out, reuse):
+def run_one(name, fam, series, level, out, reuse, collect=False):
     d = os.path.join(out, name, f"{series}_{level}")
     summary = os.path.join(d, "summary.json")
-    if not (reuse and os.path.exists(summary)):
+    if not collect and not (reuse and os.path.exists(summary)):
         base, _ = overrides(fam["scene"])
         cmd = [BIN, "run", base, "--out", d]
         for s in run_sets(fam, series, level):
@@ -179,7 +179,7 @@ def table(rows):
     for r in rows:
         md.append(f"| {r['family']} | {r['series']} | {r['ney']}×{r['nex']} | {r['ndofs']} | {fmt(r['f'], '{:.5f}')} | "
                   f"{fmt(r.get('f_order'), '{:.2f}')} | {fmt(r.get('f_error'), '{:.2%}')} | {fmt(r.get('f_error_reference'), '{:.2%}')} | {fmt(r['dp_peak_ratio'], '{:.4f}')} | "
-                  f"{fmt(r['film'] and r['film'] * 1e6, '{:.2f}')} | {fmt(r['film_wall_elements'], '{:.1f}')} | {r['linear_solves']} | "
+                  f"{fmt(r['film'] and r['film'] * 1e6, '{:.2f}')} | {fmt(r['film_wall_elements'], '{:.2f}')} | {r['linear_solves']} | "
                   f"{fmt(r['work'], '{:.3g}')} | {fmt(r['wall_s'], '{:.0f}')} | {r['failure'] or r['ended']} |")
     return "\n".join(md) + "\n"
 
@@ -218,6 +218,7 @@ def main():
     ap.add_argument("--no-uniform", action="store_true", help="run the graded series only")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--reuse", action="store_true", help="keep runs already in --out")
+    ap.add_argument("--collect", action="store_true", help="run nothing: tables and plot from the runs in --out")
     a = ap.parse_args()
     names = a.family or list(FAMILIES)
     for n in names:
@@ -226,7 +227,7 @@ def main():
     series = ([] if a.no_uniform else ["uniform"]) + [f"graded{g:g}" for g in (a.wall_grading or [4.0])]
     jobs = [(n, FAMILIES[n], s, k) for n in names for s in series for k in range(3)]
     with ThreadPoolExecutor(max_workers=a.jobs) as pool:
-        rows = [r for r in pool.map(lambda j: run_one(*j, a.out, a.reuse), jobs) if r]
+        rows = [r for r in pool.map(lambda j: run_one(*j, a.out, a.reuse, a.collect), jobs) if r]
     rows = analyse(rows)
     with open(os.path.join(a.out, "study.csv"), "w", newline="") as f:
         keys = sorted({k for r in rows for k in r})
