@@ -239,9 +239,8 @@ impl MembraneSystem {
 
     /// Skalak point forces (eq. 4-8 / 4-15) plus bending when on.
     fn forces(&self, m: &crate::membrane::Membrane) -> Vec<[f64; 2]> {
-        use crate::case::Law;
-        use crate::ib::{point_forces, point_forces_axisymmetric};
-        use crate::membrane::laws::{tensions, LawParams};
+        use crate::membrane::forces::{point_forces, point_forces_axisymmetric};
+        use crate::membrane::laws::{tensions, Law, LawParams};
         use crate::membrane::metrics::Measure;
         let law = LawParams { law: Law::Skalak, shear_modulus: 1.67e-5, poisson: 0.5, thickness: 1e-5 };
         let h = law.thickness;

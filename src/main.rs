@@ -3,7 +3,6 @@
 use capflow::case::{self, Case};
 use capflow::error::{Error, Result};
 use capflow::fem::geometry::Geometry;
-use capflow::ib::capsule::CouplingScheme;
 use capflow::petsc::Petsc;
 use capflow::mesh::Grading;
 use capflow::{bench, run, verify};
@@ -422,7 +421,7 @@ fn cmd_run(a: RunArgs) -> i32 {
     with_petsc(&a.petsc, &opts, early, |petsc| {
         let Some(case) = case else { return Err(Error::Input("no case to run".into())) };
         let ok = if petsc.rank() == 0 { case::prepare_output_dir(&out).err() } else { None };
-        let failed = capflow::flow::post::reduce_max(petsc.world(), &[if ok.is_some() { 1.0 } else { 0.0 }]);
+        let failed = capflow::petsc::reduce_max(petsc.world(), &[if ok.is_some() { 1.0 } else { 0.0 }]);
         if let Some(e) = ok {
             return Err(e);
         }
@@ -442,7 +441,7 @@ fn cmd_check(path: &Path, set: &[String], ranks: Option<usize>) -> i32 {
     let ranks = ranks.or(launched).unwrap_or(1);
     match case::load(path, set).and_then(|c| case::check_ranks(&c, ranks).map(|_| c)) {
         Ok(c) => {
-            print!("{}", describe(&c));
+            print!("{}", case::describe(&c));
             for w in case::warnings(&c) {
                 eprintln!("warning: {w}");
             }
@@ -453,70 +452,6 @@ fn cmd_check(path: &Path, set: &[String], ranks: Option<usize>) -> i32 {
             e.exit_code()
         }
     }
-}
-
-/// The derived dimensional parameters of a case.
-fn describe(c: &Case) -> String {
-    let mut s = format!("case OK: scene {}\n", c.scene.name());
-    let geom = if c.geometry == Geometry::Planar { "planar" } else { "axisymmetric" };
-    s += &format!("  geometry      {geom}, L = {:.4e} m, half height {:.4e} m, β = {:.4}, H0 = {:.4e} m\n",
-        c.length, c.half_height, c.beta, c.throat_half_height());
-    s += &format!("  mesh          {} × {} elements ({} nodes)\n", c.nex, c.ney, (2 * c.nex + 1) * (2 * c.ney + 1));
-    if c.grading.is_graded() {
-        let g = &c.grading;
-        s += &format!(
-            "  grading       rows {} to the wall (wall row {:.3e} m at the throat), columns {}× denser at the throat over ±{} L\n",
-            g.wall_ratio,
-            c.wall_element_height(0.5 * c.length),
-            g.throat_ratio,
-            g.throat_width
-        );
-    }
-    s += &format!("  fluid         ρ = {} kg/m³, μ = {} Pa s, Re = {:.6}, inertia {}\n", c.density, c.viscosity, c.re, c.inertia);
-    match c.scene {
-        case::Scene::ShearBox => s += &format!("  shear rate    k = {:.6e} 1/s, V_wall = {:.6e} m/s\n", c.speed, c.velocity_scale()),
-        _ => s += &format!("  mean speed    V̄ = {:.6e} m/s\n", c.speed),
-    }
-    if let Some((dt, t_end)) = c.time {
-        s += &format!("  time          Δt = {dt:e} s, t_end = {t_end:e} s, {} steps\n", c.steps());
-    } else {
-        s += "  time          steady solve\n";
-    }
-    if let Some(k) = &c.capsule {
-        s += &format!(
-            "  capsule       a = {:.4e} m, α = {}, Gs = {:.4e} N/m, Ca_s = {}, law {:?}, ν = {}, h = {:e} m, centre ({:.4e}, {:.4e}), {} points\n",
-            k.radius, k.preinflation, k.shear_modulus, k.ca_s, k.law, k.poisson, k.thickness, k.center[0], k.center[1], k.points
-        );
-        if c.time.is_some() {
-            s += &match c.membrane_update {
-                CouplingScheme::SemiImplicit => format!("  membrane      semi-implicit update, {} Newton iteration(s)\n", c.membrane_iterations),
-                CouplingScheme::Implicit => "  membrane      implicit coupling (Newton–Krylov on the membrane positions, one fluid back-solve per product)\n".to_string(),
-                CouplingScheme::Explicit => "  membrane      explicit update (RK4 in the frozen velocity)\n".to_string(),
-            };
-        }
-        if k.tension_field {
-            s += "  membrane      tension field: compressive tensions relaxed (wrinkling)\n";
-        }
-        if k.bending > 0.0 {
-            s += &format!(
-                "  bending       k_b = {} Gs a² = {:.4e} N m, spontaneous curvature 1/a0 = {:.4e} 1/m\n",
-                k.bending,
-                k.bending_modulus(),
-                k.unstressed_curvature()
-            );
-        }
-        if k.wall_contact > 0.0 {
-            s += &format!(
-                "  wall contact  repulsion within {} of the radial element size, p = Gs/a (δ/d − 1)² = {:.4e} Pa (δ/d − 1)²\n",
-                k.wall_contact,
-                k.shear_modulus / k.radius
-            );
-        }
-    }
-    if !c.petsc_options.is_empty() {
-        s += &format!("  petsc         {}\n", c.petsc_options);
-    }
-    s
 }
 
 fn cmd_mms(geometry: GeometryArg, levels: usize, grading: Grading, json: Option<PathBuf>, petsc_opts: &[String]) -> i32 {
@@ -584,31 +519,11 @@ fn cmd_viscosity(levels: usize, ratio: f64, width: f64, json: Option<PathBuf>, p
 }
 
 fn cmd_laws(poisson: f64) -> i32 {
-    use capflow::case::Law;
-    use capflow::membrane::laws::{prestress_axisymmetric, prestress_planar, tensions, LawParams};
     if !(0.0..0.5).contains(&poisson) {
         eprintln!("error: --poisson {poisson}: must lie in [0, 0.5)");
         return 2;
     }
-    let laws = [(Law::Skalak, "Skalak (C = 1)"), (Law::Hooke, "Hooke"), (Law::NeoHookean, "Neo-Hookean")];
-    let p = |law| LawParams { law, shear_modulus: 1.0, poisson, thickness: 1.0 };
-    println!("Prestress T0/G (G = Gs/h) at λ1 = λ2 = 1 + α (sphere, eq. 3-19/3-20/3-21) and of the planar ring (λ1 = 1 + α, λ2 = 1); Hooke with ν = {poisson}.\n");
-    println!("| α | sphere Skalak | sphere Hooke | sphere Neo-Hookean | ring Skalak | ring Hooke | ring Neo-Hookean |");
-    println!("|---|---|---|---|---|---|---|");
-    for k in 0..=8 {
-        let a = 0.025 * k as f64;
-        let sph: Vec<String> = laws.iter().map(|(l, _)| format!("{:.4}", prestress_axisymmetric(&p(*l), a))).collect();
-        let ring: Vec<String> = laws.iter().map(|(l, _)| format!("{:.4}", prestress_planar(&p(*l), a))).collect();
-        println!("| {a:.3} | {} | {} |", sph.join(" | "), ring.join(" | "));
-    }
-    println!("\nUniaxial stretch, T1/G at λ2 = 1 (Skalak hardens, Neo-Hookean softens):\n");
-    println!("| λ1 | Skalak | Hooke | Neo-Hookean |");
-    println!("|---|---|---|---|");
-    for k in 0..=10 {
-        let l1 = 1.0 + 0.1 * k as f64;
-        let t: Vec<String> = laws.iter().map(|(l, _)| format!("{:.4}", tensions(&p(*l), l1, 1.0).0)).collect();
-        println!("| {l1:.1} | {} |", t.join(" | "));
-    }
+    print!("{}", capflow::membrane::laws::table(poisson));
     0
 }
 

@@ -1,12 +1,17 @@
 //! Case files: schema, `--set` overrides, validation and the dimensionless groups of SPEC §4.
 
+mod describe;
 pub mod schema;
+
+pub use describe::describe;
 
 use crate::error::{input, Error, Result};
 use crate::fem::geometry::Geometry;
 use crate::ib::capsule::CouplingScheme;
 use crate::ib::implicit::ImplicitSettings;
+use crate::flow::bc::SceneBoundary;
 use crate::flow::solver::TimeScheme;
+use crate::membrane::laws::Law;
 use crate::mesh::Grading;
 pub use schema::CaseFile;
 use std::path::Path;
@@ -34,14 +39,6 @@ impl Scene {
             _ => Geometry::Planar,
         }
     }
-}
-
-/// Membrane constitutive laws (SPEC §3).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Law {
-    Hooke,
-    Skalak,
-    NeoHookean,
 }
 
 /// Capsule parameters, dimensional (SI).
@@ -214,6 +211,18 @@ impl Case {
         match self.scene {
             Scene::ShearBox => self.speed * self.length / 2.0,
             _ => self.speed,
+        }
+    }
+    /// The scene's boundary data for [`crate::flow::BoundaryConditions::for_scene`]: the inlet
+    /// parabola's peak, 1.5 V̄ (channel, eq. 3-23) or 2 V̄ (capillary, eq. 3-24), or the shear
+    /// box's wall speed.
+    pub fn boundary(&self) -> SceneBoundary {
+        match self.scene {
+            Scene::ConstrictedChannel | Scene::ConstrictedCapillary => {
+                let peak = if self.scene == Scene::ConstrictedChannel { 1.5 } else { 2.0 } * self.speed;
+                SceneBoundary::Inflow { peak, half_height: self.half_height }
+            }
+            Scene::ShearBox => SceneBoundary::Shear { v_wall: self.velocity_scale() },
         }
     }
     /// The viscosity the membrane sees, ½ (μ_in + μ_out) = ½ (1 + λ) μ (μ itself without a

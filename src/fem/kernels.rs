@@ -721,4 +721,33 @@ mod tests {
         }
         assert_eq!(eval_pressure(&[1.0, 2.0, 3.0], &[1.0, 1.0, 1.0]), 6.0);
     }
+
+    /// The P1disc pressure basis, linear in physical coordinates, reproduces every linear
+    /// function at the quadrature points and anywhere in a curved element.
+    #[test]
+    fn reproduces_physical_linear_functions_on_curved_element() {
+        let mut rng = Rng(99);
+        let rule = TensorRule::gauss(3);
+        for &(i, j) in &[(0, 0), (1, 2), (3, 1), (5, 2)] {
+            let coords = cosine_element(i, j, 8, 3);
+            let f = P1Frame::from_corners(&coords);
+            let g = ElementGeometry::new(&coords, &rule, Geometry::Planar);
+            for _ in 0..5 {
+                let (a, b, c) = (rng.next(), rng.next(), rng.next());
+                let p = f.coefficients_of_linear(a, b, c);
+                for q in 0..g.weight.len() {
+                    let x = g.x[q];
+                    let exact = a + b * x[0] + c * x[1];
+                    let val = eval_pressure(&g.chi[q], &p);
+                    assert!((val - exact).abs() < 1e-13, "{val} vs {exact}");
+                }
+                // also at random physical points (not only quadrature points)
+                for _ in 0..5 {
+                    let x = crate::fem::geometry::map(&coords, [rng.next(), rng.next()]);
+                    let val = eval_pressure(&f.basis(x), &p);
+                    assert!((val - (a + b * x[0] + c * x[1])).abs() < 1e-13);
+                }
+            }
+        }
+    }
 }

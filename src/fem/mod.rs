@@ -16,6 +16,7 @@
 // Index loops mirror the index notation of the formulas; keep them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod dual;
 pub mod geometry;
 pub mod kernels;
 pub mod mass;

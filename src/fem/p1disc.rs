@@ -54,10 +54,6 @@ impl P1Frame {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fem::geometry::{ElementGeometry, Geometry};
-    use crate::fem::kernels::eval_pressure;
-    use crate::fem::quadrature::TensorRule;
-    use crate::fem::testutil::{cosine_element, Rng};
 
     #[test]
     fn frame_of_rectangle() {
@@ -70,32 +66,5 @@ mod tests {
         let f = P1Frame::from_corners(&c);
         assert_eq!(f, P1Frame { xc: 2.0, yc: 2.5, hx: 2.0, hy: 1.0 });
         assert_eq!(f.basis([3.0, 2.0]), [1.0, 0.5, -0.5]);
-    }
-
-    #[test]
-    fn reproduces_physical_linear_functions_on_curved_element() {
-        let mut rng = Rng(99);
-        let rule = TensorRule::gauss(3);
-        for &(i, j) in &[(0, 0), (1, 2), (3, 1), (5, 2)] {
-            let coords = cosine_element(i, j, 8, 3);
-            let f = P1Frame::from_corners(&coords);
-            let g = ElementGeometry::new(&coords, &rule, Geometry::Planar);
-            for _ in 0..5 {
-                let (a, b, c) = (rng.next(), rng.next(), rng.next());
-                let p = f.coefficients_of_linear(a, b, c);
-                for q in 0..g.weight.len() {
-                    let x = g.x[q];
-                    let exact = a + b * x[0] + c * x[1];
-                    let val = eval_pressure(&g.chi[q], &p);
-                    assert!((val - exact).abs() < 1e-13, "{val} vs {exact}");
-                }
-                // also at random physical points (not only quadrature points)
-                for _ in 0..5 {
-                    let x = crate::fem::geometry::map(&coords, [rng.next(), rng.next()]);
-                    let val = eval_pressure(&f.basis(x), &p);
-                    assert!((val - (a + b * x[0] + c * x[1])).abs() < 1e-13);
-                }
-            }
-        }
     }
 }

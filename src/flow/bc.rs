@@ -1,8 +1,17 @@
 //! Boundary conditions of fig. 3.6 and SPEC §2 on the structured mesh.
 
-use crate::case::{Case, Scene};
 use crate::fem::geometry::Edge;
 use crate::mesh::StructuredMesh;
+
+/// What the boundary conditions take from the scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SceneBoundary {
+    /// Channel or capillary: the inlet parabola with centre-line speed `peak` (1.5 V̄ planar,
+    /// 2 V̄ axisymmetric) across the inlet half height (or radius) `half_height` (m).
+    Inflow { peak: f64, half_height: f64 },
+    /// Shear box: walls y = ±L/2 moving at ±`v_wall` (m/s).
+    Shear { v_wall: f64 },
+}
 
 /// Traction imposed on the natural edges.
 pub enum Traction {
@@ -37,7 +46,7 @@ impl BoundaryConditions {
     /// - channel / capillary: inlet parabola (eq. 3-23 / 3-24), no slip on the wall,
     ///   v = 0 on the symmetry line or axis, fully developed outlet with p_out = 0 (eq. 3-25);
     /// - shear box: walls y = ±L/2 at ±V_wall, fully developed left and right sides, p = 0.
-    pub fn for_case(case: &Case, mesh: &StructuredMesh) -> BoundaryConditions {
+    pub fn for_scene(scene: SceneBoundary, mesh: &StructuredMesh) -> BoundaryConditions {
         let (nx, ny) = (mesh.node_columns(), mesh.nodes_per_column());
         let mut dirichlet = vec![[None, None]; nx * ny];
         let mut natural = Vec::new();
@@ -45,11 +54,8 @@ impl BoundaryConditions {
             (0..mesh.ney).map(|ey| NaturalEdge { ex: 0, ey, edge: Edge::Left }).collect();
         let outlet: Vec<NaturalEdge> =
             (0..mesh.ney).map(|ey| NaturalEdge { ex: mesh.nex - 1, ey, edge: Edge::Right }).collect();
-        let v_mean = case.speed;
-        match case.scene {
-            Scene::ConstrictedChannel | Scene::ConstrictedCapillary => {
-                let hs = case.half_height;
-                let peak = if case.scene == Scene::ConstrictedChannel { 1.5 } else { 2.0 } * v_mean;
+        match scene {
+            SceneBoundary::Inflow { peak, half_height: hs } => {
                 for j in 0..ny {
                     let y = mesh.nodes[mesh.node_index(0, j)][1];
                     dirichlet[mesh.node_index(0, j)] = [Some(peak * (1.0 - (y / hs) * (y / hs))), Some(0.0)];
@@ -60,8 +66,7 @@ impl BoundaryConditions {
                 }
                 natural.extend((0..mesh.ney).map(|ey| NaturalEdge { ex: mesh.nex - 1, ey, edge: Edge::Right }));
             }
-            Scene::ShearBox => {
-                let v_wall = case.velocity_scale();
+            SceneBoundary::Shear { v_wall } => {
                 for i in 0..nx {
                     dirichlet[mesh.node_index(i, 0)] = [Some(-v_wall), Some(0.0)];
                     dirichlet[mesh.node_index(i, ny - 1)] = [Some(v_wall), Some(0.0)];

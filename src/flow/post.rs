@@ -8,24 +8,8 @@ use crate::fem::kernels::{eval_pressure, eval_velocity, eval_velocity_grad};
 use crate::fem::p1disc::P1Frame;
 use crate::fem::quadrature::TensorRule;
 use crate::mesh::{DofLayout, StructuredMesh};
-use crate::petsc::{Result, Vector};
-use mpi::collective::SystemOperation;
+use crate::petsc::{reduce_sum, Result, Vector};
 use mpi::topology::SimpleCommunicator;
-use mpi::traits::*;
-
-/// Sum `values` over all ranks (deterministic for a given rank count).
-pub fn reduce_sum(comm: &SimpleCommunicator, values: &[f64]) -> Vec<f64> {
-    let mut out = vec![0.0; values.len()];
-    comm.all_reduce_into(values, &mut out[..], SystemOperation::sum());
-    out
-}
-
-/// Maximum of `values` over all ranks.
-pub fn reduce_max(comm: &SimpleCommunicator, values: &[f64]) -> Vec<f64> {
-    let mut out = vec![0.0; values.len()];
-    comm.all_reduce_into(values, &mut out[..], SystemOperation::max());
-    out
-}
 
 /// Mean pressure over a section of natural edges (the inlet x = 0 or the outlet x = L):
 /// (1/Hs) ∫ p dy planar, (2/Rs²) ∫ p r dr axisymmetric, i.e. the average of p over the

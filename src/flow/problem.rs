@@ -214,11 +214,11 @@ impl FluidProblem {
                 *s += v;
             }
         }
-        let total = crate::flow::post::reduce_sum(comm, &sums);
+        let total = crate::petsc::reduce_sum(comm, &sums);
         std::array::from_fn(|i| total[i])
     }
 
-    /// b = S g: the point forces `list` ([`crate::ib::coupling::point_force_list`]) spread
+    /// b = S g: the point forces `list` (as `ib::coupling::point_force_list` builds it) spread
     /// onto the momentum dofs as the residual adds them (eq. 4-8), zero on Dirichlet rows:
     /// the change of the residual when those forces are added. Collective.
     pub fn spread(&mut self, list: &[(usize, [f64; 9], [f64; 2])], b: &mut Vector) -> crate::petsc::Result<()> {

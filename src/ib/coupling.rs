@@ -4,7 +4,7 @@
 
 use super::{interpolate, Location, Locator};
 use crate::error::{Error, FailureKind, Result};
-use crate::flow::post::reduce_sum;
+use crate::petsc::reduce_sum;
 use crate::flow::problem::{FluidProblem, LocalField};
 use mpi::topology::SimpleCommunicator;
 

@@ -31,7 +31,7 @@
 //! R = (1+α) a0: 2 k_b (1+α) α / R³).
 
 use super::curve::{Membrane, Topology};
-use super::dual::Dual;
+use crate::fem::dual::Dual;
 use super::metrics::Measure;
 
 /// The linear bending law: modulus and spontaneous curvature.

@@ -40,7 +40,7 @@
 //! [`WallContact::correction_weights`]).
 
 use super::curve::{Membrane, Topology};
-use super::dual::Dual;
+use crate::fem::dual::Dual;
 use super::metrics::Measure;
 use crate::mesh::WallProfile;
 

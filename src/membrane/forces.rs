@@ -17,7 +17,6 @@ use super::contact::WallContact;
 use super::curve::{Membrane, Topology};
 use super::laws::{self, LawParams};
 use super::metrics::Measure;
-use crate::ib::{point_forces, point_forces_axisymmetric};
 
 /// One force term of the membrane.
 pub trait ForceTerm {
@@ -212,6 +211,34 @@ impl MembraneForces {
     pub fn reach(&self) -> usize {
         self.terms().iter().map(|t| t.reach()).max().unwrap_or(1)
     }
+}
+
+/// Point forces G_k = (T1 h t1)_{k−1} − (T1 h t1)_k of eq. 4-8 from the segment tensions
+/// `tension[e]` = T1 h (N/m) and unit tangents `tangent[e]`. `closed`: segment n−1 joins point
+/// n−1 to point 0.
+pub fn point_forces(tension: &[f64], tangent: &[[f64; 2]], n_points: usize, closed: bool) -> Vec<[f64; 2]> {
+    let mut g = vec![[0.0; 2]; n_points];
+    for (e, (&t, d)) in tension.iter().zip(tangent).enumerate() {
+        let (a, b) = (e, if closed { (e + 1) % n_points } else { e + 1 });
+        for c in 0..2 {
+            g[a][c] -= t * d[c];
+            g[b][c] += t * d[c];
+        }
+    }
+    g
+}
+
+/// Axisymmetric point forces of eq. 4-15: the meridional term with A_e = T1 r h t1 (r at the
+/// segment midpoint; `meridional[e]` = T1 r h) as in `point_forces`, plus the hoop term
+/// B_e = T2 h |X_{e+1} − X_e| e_r (`hoop[e]`), shared equally by the segment's two end points
+/// (the trapezoidal rule; the thesis puts it all on X_e).
+pub fn point_forces_axisymmetric(meridional: &[f64], tangent: &[[f64; 2]], hoop: &[f64], n_points: usize) -> Vec<[f64; 2]> {
+    let mut g = point_forces(meridional, tangent, n_points, false);
+    for (e, b) in hoop.iter().enumerate() {
+        g[e][1] += 0.5 * b;
+        g[e + 1][1] += 0.5 * b;
+    }
+    g
 }
 
 #[cfg(test)]

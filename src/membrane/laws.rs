@@ -18,9 +18,15 @@
 //! At large stretch Skalak hardens and Neo-Hookean softens: for the planar strip (λ2 = 1) at
 //! λ1 = 2, T_SK = 12G > T_HK = 6G (Green strain, eq. 3-19) ≥ 4G (linear, eq. 3-8) > T_NH = 1.875G.
 
-use crate::case::Law;
-
 use super::metrics::Measure;
+
+/// Membrane constitutive laws (SPEC §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Law {
+    Hooke,
+    Skalak,
+    NeoHookean,
+}
 
 /// Skalak's area-dilation parameter C (eq. 3-20); the thesis uses C = 1 [44].
 pub const SKALAK_C: f64 = 1.0;
@@ -284,6 +290,33 @@ pub fn laplace_jump(p: &LawParams, alpha: f64, radius: f64, measure: Measure) ->
         Measure::Planar => prestress_planar(p, alpha) * p.thickness / radius,
         Measure::Axisymmetric => 2.0 * prestress_axisymmetric(p, alpha) * p.thickness / radius,
     }
+}
+
+/// The tables of `capflow laws`: the prestress T0/G of the inflated sphere and planar ring
+/// against α, and the uniaxial T1/G at λ2 = 1 against λ1, for the three laws (Hooke with
+/// Poisson ratio `poisson`), as Markdown.
+pub fn table(poisson: f64) -> String {
+    let laws = [Law::Skalak, Law::Hooke, Law::NeoHookean];
+    let p = |law| LawParams { law, shear_modulus: 1.0, poisson, thickness: 1.0 };
+    let row = |f: &dyn Fn(&LawParams) -> f64| -> String {
+        laws.iter().map(|l| format!("{:.4}", f(&p(*l)))).collect::<Vec<_>>().join(" | ")
+    };
+    let mut s = format!("Prestress T0/G (G = Gs/h) at λ1 = λ2 = 1 + α (sphere, eq. 3-19/3-20/3-21) and of the planar ring (λ1 = 1 + α, λ2 = 1); Hooke with ν = {poisson}.\n\n");
+    s += "| α | sphere Skalak | sphere Hooke | sphere Neo-Hookean | ring Skalak | ring Hooke | ring Neo-Hookean |\n";
+    s += "|---|---|---|---|---|---|---|\n";
+    for k in 0..=8 {
+        let a = 0.025 * k as f64;
+        let (sph, ring) = (row(&|q| prestress_axisymmetric(q, a)), row(&|q| prestress_planar(q, a)));
+        s += &format!("| {a:.3} | {sph} | {ring} |\n");
+    }
+    s += "\nUniaxial stretch, T1/G at λ2 = 1 (Skalak hardens, Neo-Hookean softens):\n\n";
+    s += "| λ1 | Skalak | Hooke | Neo-Hookean |\n";
+    s += "|---|---|---|---|\n";
+    for k in 0..=10 {
+        let l1 = 1.0 + 0.1 * k as f64;
+        s += &format!("| {l1:.1} | {} |\n", row(&|q| tensions(q, l1, 1.0).0));
+    }
+    s
 }
 
 #[cfg(test)]

@@ -257,7 +257,7 @@ pub fn conserve_volume(m: &mut Membrane, target: f64, measure: Measure) -> f64 {
 
 /// The normal shift of [`conserve_volume`] distributed with weights w_k ∈ [0, 1]:
 /// X_k += δ w_k n_k, dA/dδ = Σ_k w_k ∇_k A · n_k. Points with w_k = 0 (a membrane pressed
-/// against a wall, see [`crate::membrane::contact`]) are not moved; returns δ, the shift of
+/// against a wall, see the wall contact term) are not moved; returns δ, the shift of
 /// the points with w_k = 1, and changes nothing when every weight is zero.
 pub fn conserve_volume_weighted(m: &mut Membrane, target: f64, measure: Measure, weights: &[f64]) -> f64 {
     if !(target.is_finite() && target > 0.0) || m.points.len() < 3 {

@@ -21,7 +21,6 @@
 //! - [`forces`]: the force terms (elastic, bending, wall contact), each with its energy, and
 //!   their sum, the point forces the fluid receives.
 //! - [`folds`]: grid-scale folds of a compressed membrane, cut out.
-//! - [`dual`]: forward-mode differentiation over a point's stencil.
 //! - [`metrics`]: enclosed area/volume, centroid, extents, D_xy and θ, the area/volume
 //!   correction and the film thickness to the wall.
 //!
@@ -32,7 +31,6 @@ pub mod bending;
 pub mod contact;
 pub mod crossing;
 pub mod curve;
-pub mod dual;
 pub mod folds;
 pub mod forces;
 pub mod laws;

@@ -153,9 +153,8 @@ pub fn grid_mobility(m: &Membrane, measure: Measure, viscosity: f64) -> Vec<f64>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ib::{point_forces, point_forces_axisymmetric};
-    use crate::membrane::laws::{tensions, LawParams};
-    use crate::case::Law;
+    use crate::membrane::forces::{point_forces, point_forces_axisymmetric};
+    use crate::membrane::laws::{tensions, Law, LawParams};
     use crate::membrane::bending::{bending_forces, Bending};
 
     fn law() -> LawParams {

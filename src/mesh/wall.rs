@@ -1,5 +1,7 @@
 //! The wall of the constricted channel and capillary (eq. 3-1).
 
+use crate::fem::dual::Dual;
+
 /// H(x) = (Hs + H0)/2 + (Hs − H0)/2 · cos(2πx/L): the half height (channel) or radius
 /// (capillary) of the wall, Hs at the inlet and outlet, H0 = β Hs at the throat x = L/2.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -36,10 +38,8 @@ impl WallProfile {
         -amp * k * (k * x).sin()
     }
 
-    /// (H, H') as functions of a differentiated coordinate `x` (see
-    /// [`crate::membrane::dual::Dual`]).
-    pub fn height_and_slope_dual(&self, x: crate::membrane::dual::Dual) -> (crate::membrane::dual::Dual, crate::membrane::dual::Dual) {
-        use crate::membrane::dual::Dual;
+    /// (H, H') as functions of a differentiated coordinate `x` (see [`Dual`]).
+    pub fn height_and_slope_dual(&self, x: Dual) -> (Dual, Dual) {
         let (mean, amp) = self.mean_and_amplitude();
         let k = self.wave_number();
         let kx = x.scale(k);

@@ -262,7 +262,7 @@ pub struct Summary {
     /// The solver failure that ended the run, if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub failure: Option<String>,
-    /// Its kind ([`crate::error::FailureKind::name`], "solver" where not told apart).
+    /// Its kind (the name of the error's failure kind, "solver" where not told apart).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub failure_kind: Option<String>,
     /// A failed run that sealed the throat: the evidence (see `numerics.seal_ratio`).

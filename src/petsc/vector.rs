@@ -59,7 +59,7 @@ impl Vector {
     }
 
     /// `VecSetBlockSize`: `bs` entries per point (e.g. the coordinates of
-    /// [`super::NullSpace::rigid_body`]); the local size must be a multiple of `bs`.
+    /// a rigid-body null space); the local size must be a multiple of `bs`.
     pub fn set_block_size(&mut self, bs: usize) -> Result<()> {
         // SAFETY: valid vector; PETSc checks the sizes.
         check(unsafe { sys::VecSetBlockSize(self.raw, to_int(bs)?) })

@@ -56,7 +56,7 @@ pub fn setup(petsc: &Petsc, case: &Case) -> Result<Setup> {
     let t = Instant::now();
     case::check_ranks(case, petsc.size())?;
     let mesh = build_mesh(case);
-    let bc = BoundaryConditions::for_case(case, &mesh);
+    let bc = BoundaryConditions::for_scene(case.boundary(), &mesh);
     let layout = DofLayout::new(&mesh, petsc.size(), petsc.rank());
     let opts = SolverOptions {
         tolerance: case.tolerance,
@@ -256,7 +256,7 @@ pub fn max_speed(petsc: &Petsc, solver: &FlowSolver) -> Result<f64> {
     let (c0, c1) = layout.node_cols[layout.rank];
     let nv = 2 * (c1 - c0) * (2 * layout.ney + 1);
     let m = solver.x.read(|xa| xa[..nv].chunks(2).map(|u| u[0].hypot(u[1])).fold(0.0, f64::max))?;
-    Ok(crate::flow::post::reduce_max(petsc.world(), &[m])[0])
+    Ok(crate::petsc::reduce_max(petsc.world(), &[m])[0])
 }
 
 /// The (L_x, L_r, x_cg, t) rows of an earlier run's `series.csv` up to `through_step` (a

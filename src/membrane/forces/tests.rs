@@ -1,7 +1,7 @@
 //! The shared property test of every force term: G = ∂W/∂X by central differences.
 
 use super::*;
-use crate::case::Law;
+use crate::membrane::laws::Law;
 use crate::mesh::WallProfile;
 
 /// Curves to test on: a prestressed circle (smooth) and the same curve deformed (stretched

@@ -3,7 +3,8 @@
 //! The membrane energies (bending, wall repulsion) are sums of point terms, each a function of
 //! the six coordinates q = [x_{k−1}, y_{k−1}, x_k, y_k, x_{k+1}, y_{k+1}]. Evaluating a term on
 //! [`Dual`] numbers gives its value and its exact gradient ∂w/∂q in one pass, so the point
-//! forces G = ∂W/∂X are the exact derivatives of the discrete energy.
+//! forces G = ∂W/∂X are the exact derivatives of the discrete energy. The wall profile of
+//! `mesh` evaluates H(x) and H'(x) on the same numbers; both users reach this module from below.
 
 /// A value with its derivatives with respect to the six coordinates of a point's stencil.
 #[derive(Clone, Copy, Debug)]
