@@ -249,12 +249,31 @@ pub fn study(petsc: &Petsc, geometry: Geometry, levels: usize, grading: &Grading
     Ok(out)
 }
 
-/// Observed orders log(e_k / e_{k+1}) / log(h_k / h_{k+1}) of one error column.
-pub fn orders(levels: &[Level], pick: impl Fn(&ErrorNorms) -> f64) -> Vec<f64> {
-    levels
-        .windows(2)
-        .map(|w| (pick(&w[0].errors) / pick(&w[1].errors)).ln() / (w[0].h / w[1].h).ln())
-        .collect()
+/// Observed orders log(e_k / e_{k+1}) / log(h_k / h_{k+1}) of one error column over levels
+/// given as (h, errors), coarsest first.
+pub fn observed_orders(levels: &[(f64, &ErrorNorms)], pick: impl Fn(&ErrorNorms) -> f64) -> Vec<f64> {
+    levels.windows(2).map(|w| (pick(w[0].1) / pick(w[1].1)).ln() / (w[0].0 / w[1].0).ln()).collect()
+}
+
+/// The observed orders of the three error columns (u L2, u H1, p L2), in the JSON's "orders" and
+/// in the tables' rate columns.
+pub fn column_orders(levels: &[(f64, &ErrorNorms)]) -> [Vec<f64>; 3] {
+    [observed_orders(levels, |e| e.u_l2), observed_orders(levels, |e| e.u_h1), observed_orders(levels, |e| e.p_l2)]
+}
+
+/// The JSON object of [`column_orders`].
+pub fn orders_json(levels: &[(f64, &ErrorNorms)]) -> Value {
+    let [u_l2, u_h1, p_l2] = column_orders(levels);
+    json!({ "error_u_l2": u_l2, "error_u_h1": u_h1, "error_p_l2": p_l2 })
+}
+
+/// The rate cell of level k in a table: the order from level k − 1, "-" at the coarsest.
+pub fn rate_cell(orders: &[Vec<f64>; 3], column: usize, k: usize) -> String {
+    if k == 0 {
+        "    -".to_string()
+    } else {
+        format!("{:5.2}", orders[column][k - 1])
+    }
 }
 
 /// The JSON of SPEC §5.
@@ -264,20 +283,16 @@ pub fn to_json(levels: &[Level]) -> Value {
             "h": l.h, "nex": l.nex, "ney": l.ney, "ndofs": l.ndofs,
             "error_u_l2": l.errors.u_l2, "error_u_h1": l.errors.u_h1, "error_p_l2": l.errors.p_l2,
         })).collect::<Vec<_>>(),
-        "orders": {
-            "error_u_l2": orders(levels, |e| e.u_l2),
-            "error_u_h1": orders(levels, |e| e.u_h1),
-            "error_p_l2": orders(levels, |e| e.p_l2),
-        }
+        "orders": orders_json(&levels.iter().map(|l| (l.h, &l.errors)).collect::<Vec<_>>()),
     })
 }
 
 /// The table printed by `capflow verify mms`.
 pub fn table(levels: &[Level]) -> String {
     let mut s = String::from("  nex×ney        h       ndofs     |u−uh|_L2    rate   |∇(u−uh)|_L2  rate    |p−ph|_L2    rate\n");
-    let o = [orders(levels, |e| e.u_l2), orders(levels, |e| e.u_h1), orders(levels, |e| e.p_l2)];
+    let o = column_orders(&levels.iter().map(|l| (l.h, &l.errors)).collect::<Vec<_>>());
     for (k, l) in levels.iter().enumerate() {
-        let r = |c: usize| if k == 0 { "    -".to_string() } else { format!("{:5.2}", o[c][k - 1]) };
+        let r = |c: usize| rate_cell(&o, c, k);
         s.push_str(&format!(
             "{:>5}×{:<4} {:9.3e} {:9}   {:11.4e}  {}   {:11.4e}  {}   {:11.4e}  {}\n",
             l.nex, l.ney, l.h, l.ndofs, l.errors.u_l2, r(0), l.errors.u_h1, r(1), l.errors.p_l2, r(2)

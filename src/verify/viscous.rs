@@ -189,9 +189,9 @@ pub fn smooth(petsc: &Petsc, geometry: Geometry, levels: usize) -> Result<Vec<Le
     Ok(out)
 }
 
-/// Observed orders log(e_k / e_{k+1}) / log(h_k / h_{k+1}) of one error column.
-pub fn orders(levels: &[Level], pick: impl Fn(&ErrorNorms) -> f64) -> Vec<f64> {
-    levels.windows(2).map(|w| (pick(&w[0].errors) / pick(&w[1].errors)).ln() / (w[0].h / w[1].h).ln()).collect()
+/// The levels as (h, errors) for the shared order functions of `verify::mms`.
+fn errors_by_h(levels: &[Level]) -> Vec<(f64, &ErrorNorms)> {
+    levels.iter().map(|l| (l.h, &l.errors)).collect()
 }
 
 /// One study as JSON: the levels' absolute errors and the observed orders.
@@ -202,20 +202,16 @@ pub fn to_json(levels: &[Level]) -> Value {
             "error_u_l2": l.errors.u_l2, "error_u_h1": l.errors.u_h1, "error_p_l2": l.errors.p_l2,
             "error_u_l2_rel": l.errors.u_l2 / l.errors.exact_u_l2,
         })).collect::<Vec<_>>(),
-        "orders": {
-            "error_u_l2": orders(levels, |e| e.u_l2),
-            "error_u_h1": orders(levels, |e| e.u_h1),
-            "error_p_l2": orders(levels, |e| e.p_l2),
-        }
+        "orders": super::mms::orders_json(&errors_by_h(levels)),
     })
 }
 
 /// The table of one study.
 pub fn table(levels: &[Level]) -> String {
     let mut s = String::from("  nex×ney        h      |u−uh|_L2    rate   |∇(u−uh)|_L2  rate    |p−ph|_L2    rate\n");
-    let o = [orders(levels, |e| e.u_l2), orders(levels, |e| e.u_h1), orders(levels, |e| e.p_l2)];
+    let o = super::mms::column_orders(&errors_by_h(levels));
     for (k, l) in levels.iter().enumerate() {
-        let r = |c: usize| if k == 0 { "    -".to_string() } else { format!("{:5.2}", o[c][k - 1]) };
+        let r = |c: usize| super::mms::rate_cell(&o, c, k);
         s.push_str(&format!(
             "{:>5}×{:<4} {:9.3e}   {:11.4e}  {}   {:11.4e}  {}   {:11.4e}  {}\n",
             l.nex, l.ney, l.h, l.errors.u_l2, r(0), l.errors.u_h1, r(1), l.errors.p_l2, r(2)
